@@ -1,0 +1,533 @@
+//! Shift-invert block Lanczos with thick restarts (the CPU backend).
+//!
+//! With `K = L + σM = RᵀR` (sparse Cholesky), the operator `C = K⁻¹M` is self-adjoint in
+//! the M-inner product and has eigenvalues `θ = 1/(λ + σ)`: the lowest λ become the largest,
+//! best separated θ, so a Krylov method finds them in few steps and never misses a member of
+//! a cluster the block can see. The basis is kept M-orthonormal with two passes of block
+//! classical Gram–Schmidt (BLAS-3) and SVQB inside each block; when it is full, the best
+//! Ritz vectors are kept (thick restart, Krylov–Schur style) and the iteration goes on. Final
+//! eigenvalues are Rayleigh quotients and every residual is checked explicitly in f64.
+
+use super::{
+    EigenOptions, EigenSolver, Eigenpairs, SolveStats, check_k, dense, relative_residuals,
+};
+use crate::error::{Error, Result};
+use crate::operator::{LaplaceBeltrami, Mass};
+use crate::progress::Progress;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::matmul::matmul;
+use faer::prelude::*;
+use faer::sparse::linalg::cholesky::{LltRef, SymbolicCholesky, factorize_symbolic_cholesky};
+use faer::sparse::{SparseColMat, Triplet};
+use faer::{Accum, Conj, Mat, MatMut, MatRef, Par, Side};
+use std::time::Instant;
+
+/// The CPU backend: factorise once, then solve for any k.
+pub struct ShiftInvertLanczos<'a> {
+    op: &'a LaplaceBeltrami,
+    options: EigenOptions,
+    sigma: f64,
+    factor: Option<(SymbolicCholesky<usize>, Vec<f64>)>,
+    factor_seconds: f64,
+    factor_nnz: usize,
+}
+
+/// Meshes this small (or requests this close to N) go to a dense solver: a Krylov basis
+/// would be a large fraction of the space anyway.
+fn use_dense(n: usize, basis: usize) -> bool {
+    n <= 400 || 2 * basis > n
+}
+
+impl<'a> ShiftInvertLanczos<'a> {
+    /// Factorises `L + σM` with σ = [`LaplaceBeltrami::natural_shift`].
+    pub fn new(
+        op: &'a LaplaceBeltrami,
+        options: EigenOptions,
+        progress: &Progress,
+    ) -> Result<Self> {
+        let sigma = op.natural_shift();
+        let n = op.n();
+        let mut this = ShiftInvertLanczos {
+            op,
+            options,
+            sigma,
+            factor: None,
+            factor_seconds: 0.0,
+            factor_nnz: 0,
+        };
+        if n <= 400 {
+            return Ok(this);
+        }
+        progress.stage("factorise", 1);
+        let t0 = Instant::now();
+        let l = &op.stiffness;
+        let mut triplets = Vec::with_capacity(l.nnz() / 2 + n);
+        for i in 0..n {
+            for p in l.row_ptr[i]..l.row_ptr[i + 1] {
+                let j = l.cols[p] as usize;
+                if j <= i {
+                    let mut v = l.vals[p];
+                    if let Mass::Fem(m) = &op.mass {
+                        v += sigma * m.get(i, j);
+                    } else if i == j {
+                        v += sigma * op.mass.diagonal_entry(i);
+                    }
+                    triplets.push(Triplet::new(i, j, v));
+                }
+            }
+        }
+        let k = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets)
+            .map_err(|e| Error::Numerical(format!("cannot assemble L + σM: {e:?}")))?;
+        let numerical = |e: String| {
+            Error::Numerical(format!(
+                "the Cholesky factorisation of L + σM failed ({e}); the mesh may have degenerate or inverted triangles"
+            ))
+        };
+        let symbolic = factorize_symbolic_cholesky(
+            k.symbolic(),
+            Side::Lower,
+            Default::default(),
+            Default::default(),
+        )
+        .map_err(|e| numerical(format!("{e:?}")))?;
+        let mut values = vec![0.0; symbolic.len_val()];
+        let par = this.par();
+        let mut buffer = MemBuffer::try_new(
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+        )
+        .map_err(|_| numerical("out of memory".into()))?;
+        symbolic
+            .factorize_numeric_llt::<f64>(
+                &mut values,
+                k.as_ref(),
+                Side::Lower,
+                Default::default(),
+                par,
+                MemStack::new(&mut buffer),
+                Default::default(),
+            )
+            .map_err(|e| numerical(format!("{e:?}")))?;
+        this.factor_seconds = t0.elapsed().as_secs_f64();
+        this.factor_nnz = values.len();
+        let factor = (symbolic, values);
+        this.factor = Some(factor);
+        Ok(this)
+    }
+
+    fn par(&self) -> Par {
+        match self.options.threads {
+            1 => Par::Seq,
+            t => Par::rayon(t),
+        }
+    }
+
+    /// `out = C x = K⁻¹ M x`.
+    fn apply(&self, x: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
+        mass_apply(&self.op.mass, x, out.rb_mut());
+        let (symbolic, values) = self.factor.as_ref().unwrap();
+        // One thread: measured faster than two for these triangular solves.
+        let mut buffer =
+            MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(out.ncols(), Par::Seq));
+        LltRef::<'_, usize, f64>::new(symbolic, values).solve_in_place_with_conj(
+            Conj::No,
+            out,
+            Par::Seq,
+            MemStack::new(&mut buffer),
+        );
+    }
+}
+
+impl Mass {
+    fn diagonal_entry(&self, i: usize) -> f64 {
+        match self {
+            Mass::Lumped(d) => d[i],
+            Mass::Fem(m) => m.get(i, i),
+        }
+    }
+}
+
+/// `out = M x` for a block of columns.
+pub(crate) fn mass_apply(mass: &Mass, x: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
+    for j in 0..x.ncols() {
+        let xc = x.col(j);
+        let mut oc = out.rb_mut().col_mut(j);
+        match mass {
+            Mass::Lumped(d) => {
+                for i in 0..d.len() {
+                    oc[i] = d[i] * xc[i];
+                }
+            }
+            Mass::Fem(m) => {
+                for i in 0..m.n {
+                    let mut s = 0.0;
+                    for p in m.row_ptr[i]..m.row_ptr[i + 1] {
+                        s += m.vals[p] * xc[m.cols[p] as usize];
+                    }
+                    oc[i] = s;
+                }
+            }
+        }
+    }
+}
+
+/// A small seeded generator (SplitMix64) for start blocks: reproducible, no dependency.
+pub(crate) struct SplitMix64(pub u64);
+
+impl SplitMix64 {
+    pub(crate) fn next_f64(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
+}
+
+/// Dense symmetric eigen-decomposition, eigenvalues descending (nalgebra, f64).
+pub(crate) fn sym_eig_desc(h: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
+    let m = h.nrows();
+    let a = nalgebra::DMatrix::from_fn(m, m, |i, j| 0.5 * (h[(i, j)] + h[(j, i)]));
+    let eig = nalgebra::SymmetricEigen::new(a);
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let values = order.iter().map(|&i| eig.eigenvalues[i]).collect();
+    let vectors = Mat::from_fn(m, m, |i, j| eig.eigenvectors[(i, order[j])]);
+    (values, vectors)
+}
+
+/// Work buffers and the orthogonalisation kernels, shared with the iterative backends.
+pub(crate) struct BlockOrtho<'m> {
+    pub mass: &'m Mass,
+    pub par: Par,
+}
+
+impl BlockOrtho<'_> {
+    /// Block classical Gram–Schmidt coefficients in the M-inner product, `c = vᵀMw`
+    /// (`z` is N×b scratch).
+    pub fn coefficients(
+        &self,
+        v: MatRef<'_, f64>,
+        w: MatRef<'_, f64>,
+        mut z: MatMut<'_, f64>,
+    ) -> Mat<f64> {
+        let mut c = Mat::<f64>::zeros(v.ncols(), w.ncols());
+        if v.ncols() > 0 {
+            mass_apply(self.mass, w, z.rb_mut());
+            matmul(
+                c.as_mut(),
+                Accum::Replace,
+                v.transpose(),
+                z.rb(),
+                1.0,
+                self.par,
+            );
+        }
+        c
+    }
+
+    /// M-orthonormalises the block in place (SVQB): returns `r` with `w_before = w_after · r`
+    /// and the indices of numerically dependent directions (whose columns are left unusable).
+    pub fn svqb(&self, mut w: MatMut<'_, f64>, mut z: MatMut<'_, f64>) -> (Mat<f64>, Vec<usize>) {
+        let b = w.ncols();
+        mass_apply(self.mass, w.rb(), z.rb_mut());
+        let mut g = Mat::<f64>::zeros(b, b);
+        matmul(
+            g.as_mut(),
+            Accum::Replace,
+            w.rb().transpose(),
+            z.rb(),
+            1.0,
+            self.par,
+        );
+        let dinv: Vec<f64> = (0..b)
+            .map(|i| {
+                if g[(i, i)] > 0.0 {
+                    1.0 / g[(i, i)].sqrt()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let gs = Mat::from_fn(b, b, |i, j| dinv[i] * g[(i, j)] * dinv[j]);
+        let (s, u) = sym_eig_desc(gs.as_ref());
+        let smax = s.first().copied().unwrap_or(0.0).max(f64::MIN_POSITIVE);
+        let tau = 1e-14 * smax;
+        let bad: Vec<usize> = (0..b).filter(|&i| s[i] < tau).collect();
+        // w ← w · D U S^{-1/2};  r = S^{1/2} Uᵀ D⁻¹ (rows of dependent directions zeroed).
+        let t = Mat::from_fn(b, b, |i, j| dinv[i] * u[(i, j)] / s[j].max(tau).sqrt());
+        matmul(
+            z.rb_mut(),
+            Accum::Replace,
+            w.rb(),
+            t.as_ref(),
+            1.0,
+            self.par,
+        );
+        w.copy_from(z.rb());
+        let r = Mat::from_fn(b, b, |i, j| {
+            if s[i] < tau || dinv[j] == 0.0 {
+                0.0
+            } else {
+                s[i].sqrt() * u[(j, i)] / dinv[j]
+            }
+        });
+        (r, bad)
+    }
+
+    /// Orthonormalises a freshly computed block against `v` and within itself, replacing
+    /// dependent directions by random ones. Returns `(coef, r)` with
+    /// `w_before = v·coef + w_after·r`.
+    ///
+    /// The block is normalised between Gram–Schmidt passes: once the iteration converges, the
+    /// new direction is tiny next to its projection on `v`, and normalising only at the end
+    /// would blow rounding errors up into a loss of orthogonality (ghost Ritz values).
+    pub fn extend(
+        &self,
+        v: MatRef<'_, f64>,
+        mut w: MatMut<'_, f64>,
+        mut z: MatMut<'_, f64>,
+        rng: &mut SplitMix64,
+    ) -> (Mat<f64>, Mat<f64>) {
+        let b = w.ncols();
+        let mut coef = Mat::<f64>::zeros(v.ncols(), b);
+        let mut r = Mat::<f64>::identity(b, b);
+        for pass in 0..4 {
+            let c = self.coefficients(v, w.rb(), z.rb_mut());
+            if pass > 0 {
+                // On normalised columns, c is the remaining loss of orthogonality: when it is
+                // at rounding level the update is skipped (it saves one of four passes over v).
+                let loss = (0..c.ncols())
+                    .map(|j| c.col(j).norm_max())
+                    .fold(0.0, f64::max);
+                if loss < 1e-13 {
+                    break;
+                }
+            }
+            if v.ncols() > 0 {
+                matmul(w.rb_mut(), Accum::Add, v, c.as_ref(), -1.0, self.par);
+            }
+            coef += &c * &r;
+            let (rp, bad) = self.svqb(w.rb_mut(), z.rb_mut());
+            r = &rp * &r;
+            // Krylov breakdown: fresh random directions, which carry no coupling (their rows
+            // of rp are zero); the next passes orthogonalise them.
+            for &j in &bad {
+                for i in 0..w.nrows() {
+                    w[(i, j)] = rng.next_f64();
+                }
+            }
+        }
+        (coef, r)
+    }
+}
+
+impl EigenSolver for ShiftInvertLanczos<'_> {
+    fn solve(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
+        check_k(self.op, k)?;
+        let n = self.op.n();
+        let b = self.options.block_size.clamp(1, 256);
+        let round_up = |x: usize| x.div_ceil(b) * b;
+        // Basis of 3k (measured best against 2k and 4k on spheres: fewer restarts, and the
+        // extra orthogonalisation costs less than the solves it saves).
+        let m = round_up((3 * k).max(k + 3 * b));
+        if self.factor.is_none() || use_dense(n, m + b) {
+            let mut pairs = dense::solve(self.op, k)?;
+            pairs.stats.shift = self.sigma;
+            return Ok(pairs);
+        }
+        // Kept Ritz vectors after a restart; m − keep must be whole blocks.
+        let keep = m - ((m - k) / 2).div_ceil(b).max(1) * b;
+        let ortho = BlockOrtho {
+            mass: &self.op.mass,
+            par: self.par(),
+        };
+        let mut stats = SolveStats {
+            backend: "cpu".into(),
+            method: "shift-invert block Lanczos (thick restart)".into(),
+            shift: self.sigma,
+            basis_size: m,
+            factor_seconds: self.factor_seconds,
+            factor_nnz: self.factor_nnz,
+            ..Default::default()
+        };
+        let mut rng = SplitMix64(self.options.seed);
+        let mut v = Mat::<f64>::zeros(n, m + b);
+        let mut h = Mat::<f64>::zeros(m + b, m + b);
+        let mut z = Mat::<f64>::zeros(n, b);
+        for j in 0..b {
+            for i in 0..n {
+                v[(i, j)] = rng.next_f64();
+            }
+        }
+        {
+            let (none, first) = v.as_mut().split_at_col_mut(0);
+            ortho.extend(none.rb(), first.subcols_mut(0, b), z.as_mut(), &mut rng);
+        }
+        // Convergence is judged on the Krylov estimate first, then confirmed in f64.
+        let mut krylov_tol = 0.1 * self.options.tolerance;
+        let mut start = 0; // first column of the block to expand next
+        progress.stage("eigen", k as u64);
+        for restart in 0..self.options.max_restarts {
+            stats.iterations = restart + 1;
+            while start + b <= m {
+                let t = Instant::now();
+                let (done, mut rest) = v.as_mut().split_at_col_mut(start + b);
+                let x = done.rb().subcols(start, b);
+                let w = rest.rb_mut().subcols_mut(0, b);
+                self.apply(x, w);
+                stats.operator_applications += b;
+                stats.apply_seconds += t.elapsed().as_secs_f64();
+                let t = Instant::now();
+                let (coef, r) =
+                    ortho.extend(done.rb(), rest.subcols_mut(0, b), z.as_mut(), &mut rng);
+                h.as_mut()
+                    .submatrix_mut(0, start, start + b, b)
+                    .copy_from(&coef);
+                h.as_mut()
+                    .submatrix_mut(start + b, start, b, b)
+                    .copy_from(&r);
+                stats.orthogonalise_seconds += t.elapsed().as_secs_f64();
+                start += b;
+            }
+            if std::env::var_os("ADF_DEBUG2").is_some() {
+                let vm = v.as_ref().subcols(0, m + b);
+                let mut mv = Mat::<f64>::zeros(n, m + b);
+                mass_apply(&self.op.mass, vm, mv.as_mut());
+                let g = vm.transpose() * &mv;
+                let orth = (&g - Mat::<f64>::identity(m + b, m + b)).norm_max();
+                let mut cv = Mat::<f64>::zeros(n, m);
+                self.apply(v.as_ref().subcols(0, m), cv.as_mut());
+                let hh = mv.as_ref().subcols(0, m).transpose() * &cv;
+                let herr = (&hh - h.as_ref().submatrix(0, 0, m, m)).norm_max();
+                let herr_t = (&hh - h.as_ref().submatrix(0, 0, m, m).transpose()).norm_max();
+                eprintln!("  orth {orth:.2e} herr {herr:.2e} herr_t {herr_t:.2e}");
+            }
+            let t = Instant::now();
+            let (theta, s) = sym_eig_desc(h.as_ref().submatrix(0, 0, m, m));
+            let r_last = h.as_ref().submatrix(m, m - b, b, b).to_owned();
+            let s_last = s.as_ref().submatrix(m - b, 0, b, m).to_owned();
+            let coupling = &r_last * &s_last; // b×m: residual block coefficients of each Ritz pair
+            let estimate =
+                |i: usize| coupling.col(i).norm_l2() / theta[i].abs().max(f64::MIN_POSITIVE);
+            let converged = (0..k).take_while(|&i| estimate(i) <= krylov_tol).count();
+            progress.set(converged as u64, format!("restart {restart}, basis {m}"));
+            if std::env::var_os("ADF_DEBUG").is_some() {
+                let est: Vec<String> = [0, 1, k / 2, k - 1, keep - 1]
+                    .iter()
+                    .map(|&i| format!("{i}:{:.1e}", estimate(i)))
+                    .collect();
+                eprintln!(
+                    "restart {restart}: converged {converged}/{k} θ0={:.4} θk={:.4} est {}",
+                    theta[0],
+                    theta[k - 1],
+                    est.join(" ")
+                );
+            }
+            stats.rayleigh_ritz_seconds += t.elapsed().as_secs_f64();
+            if converged >= k {
+                let t = Instant::now();
+                let mut y = Mat::<f64>::zeros(n, k);
+                matmul(
+                    y.as_mut(),
+                    Accum::Replace,
+                    v.as_ref().subcols(0, m),
+                    s.as_ref().subcols(0, k),
+                    1.0,
+                    ortho.par,
+                );
+                stats.rayleigh_ritz_seconds += t.elapsed().as_secs_f64();
+                let t = Instant::now();
+                let (values, y) = sorted_pairs(rayleigh_quotients(self.op, &y), y);
+                let residuals = relative_residuals(self.op, &values, &y);
+                stats.residual_seconds += t.elapsed().as_secs_f64();
+                let worst = residuals.iter().cloned().fold(0.0, f64::max);
+                if worst <= self.options.tolerance {
+                    progress.finish();
+                    return Ok(Eigenpairs {
+                        values,
+                        vectors: y,
+                        residuals,
+                        stats,
+                    });
+                }
+                // The Krylov estimate was optimistic: ask it for more and keep iterating.
+                krylov_tol *= 0.01;
+                if krylov_tol < 1e-15 {
+                    return Err(Error::Numerical(format!(
+                        "eigensolver stalled at relative residual {worst:.2e} (target {:.1e}); try a looser --tolerance",
+                        self.options.tolerance
+                    )));
+                }
+            }
+            // Thick restart: keep the best `keep` Ritz vectors and the residual block.
+            let t = Instant::now();
+            restart_in_place(v.as_mut(), s.as_ref().subcols(0, keep), m, ortho.par);
+            let residual_block = v.as_ref().subcols(m, b).to_owned();
+            v.as_mut().subcols_mut(keep, b).copy_from(&residual_block);
+            h.fill(0.0);
+            for i in 0..keep {
+                h[(i, i)] = theta[i];
+            }
+            let c = coupling.as_ref().subcols(0, keep);
+            h.as_mut().submatrix_mut(keep, 0, b, keep).copy_from(c);
+            h.as_mut()
+                .submatrix_mut(0, keep, keep, b)
+                .copy_from(c.transpose());
+            start = keep;
+            stats.rayleigh_ritz_seconds += t.elapsed().as_secs_f64();
+        }
+        Err(Error::Numerical(format!(
+            "eigensolver did not converge in {} restarts",
+            self.options.max_restarts
+        )))
+    }
+}
+
+/// `v[:, :p] ← v[:, :m] · s` (s is m×p) in row chunks, so no second N×p matrix is needed.
+fn restart_in_place(mut v: MatMut<'_, f64>, s: MatRef<'_, f64>, m: usize, par: Par) {
+    let (n, p) = (v.nrows(), s.ncols());
+    let chunk = 2048;
+    let mut tmp = Mat::<f64>::zeros(chunk, p);
+    let mut r0 = 0;
+    while r0 < n {
+        let rows = chunk.min(n - r0);
+        let mut t = tmp.as_mut().subrows_mut(0, rows);
+        matmul(
+            t.rb_mut(),
+            Accum::Replace,
+            v.rb().submatrix(r0, 0, rows, m),
+            s,
+            1.0,
+            par,
+        );
+        v.rb_mut().submatrix_mut(r0, 0, rows, p).copy_from(t.rb());
+        r0 += rows;
+    }
+}
+
+/// Orders pairs by ascending eigenvalue (Rayleigh quotients can swap near-equal Ritz values).
+pub(crate) fn sorted_pairs(values: Vec<f64>, y: Mat<f64>) -> (Vec<f64>, Mat<f64>) {
+    let mut order: Vec<usize> = (0..values.len()).collect();
+    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
+    let sorted = order.iter().map(|&j| values[j]).collect();
+    let y = Mat::from_fn(y.nrows(), y.ncols(), |i, j| y[(i, order[j])]);
+    (sorted, y)
+}
+
+/// `λ_j = φ_jᵀLφ_j / φ_jᵀMφ_j` in f64 (L in edge-difference form).
+pub(crate) fn rayleigh_quotients(op: &LaplaceBeltrami, y: &Mat<f64>) -> Vec<f64> {
+    let n = op.n();
+    let mut lx = vec![0.0; n];
+    let mut mx = vec![0.0; n];
+    (0..y.ncols())
+        .map(|j| {
+            let x = y.col(j).try_as_col_major().unwrap().as_slice();
+            op.apply_stiffness(x, &mut lx);
+            op.mass.apply(x, &mut mx);
+            let num: f64 = x.iter().zip(&lx).map(|(a, b)| a * b).sum();
+            let den: f64 = x.iter().zip(&mx).map(|(a, b)| a * b).sum();
+            num / den
+        })
+        .collect()
+}

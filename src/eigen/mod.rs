@@ -1,0 +1,208 @@
+//! Stage 3: the lowest eigenpairs of `L φ = λ M φ`.
+//!
+//! Every backend returns the same [`Eigenpairs`]: ascending eigenvalues with λ₀ ≈ 0 at
+//! index 0, M-orthonormal eigenvectors (φᵀMφ = I) as the columns of an N×k matrix, and for
+//! each pair its relative residual `‖Lφ − λMφ‖ / (max(λ, λ₁)·‖Mφ‖)` evaluated in f64
+//! ([`relative_residuals`]). Nothing downstream knows which backend ran.
+//!
+//! Backends:
+//! - [`Backend::Cpu`]: shift-invert block Lanczos with thick restarts on a sparse Cholesky
+//!   factor of `L + σM` (faer, fill-reducing ordering) — the fastest CPU path.
+
+mod dense;
+mod lanczos;
+
+pub use lanczos::ShiftInvertLanczos;
+
+use crate::error::{Error, Result};
+use crate::operator::LaplaceBeltrami;
+use crate::progress::Progress;
+use faer::Mat;
+use serde::Serialize;
+
+/// Which implementation computes the eigenpairs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Backend {
+    /// Shift-invert block Lanczos on a sparse Cholesky factorisation (CPU, f64).
+    #[default]
+    Cpu,
+}
+
+impl Backend {
+    /// The name used on the command line and in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Cpu => "cpu",
+        }
+    }
+}
+
+/// Solver settings shared by all backends.
+#[derive(Clone, Debug, Serialize)]
+pub struct EigenOptions {
+    /// Target relative residual for every returned pair.
+    pub tolerance: f64,
+    /// Block size of the Krylov method.
+    pub block_size: usize,
+    /// Seed of the random start block (results are reproducible for a given seed).
+    pub seed: u64,
+    /// Upper bound on restarts before giving up.
+    pub max_restarts: usize,
+    /// Threads for dense block products (0: all cores). Triangular solves run on one thread,
+    /// which measured faster here.
+    pub threads: usize,
+}
+
+impl Default for EigenOptions {
+    fn default() -> Self {
+        EigenOptions {
+            tolerance: 1e-8,
+            block_size: 16,
+            seed: 0x05ee_dadf,
+            max_restarts: 200,
+            threads: 0,
+        }
+    }
+}
+
+/// Where time went and how much work a solve took.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct SolveStats {
+    /// The backend that ran.
+    pub backend: String,
+    /// The algorithm, e.g. "shift-invert block Lanczos" or "dense" for tiny meshes.
+    pub method: String,
+    /// The shift σ of `L + σM`.
+    pub shift: f64,
+    /// Restart cycles (outer iterations).
+    pub iterations: usize,
+    /// Applications of the (shifted inverse) operator to single vectors.
+    pub operator_applications: usize,
+    /// Largest Krylov basis used.
+    pub basis_size: usize,
+    /// Seconds in the factorisation of `L + σM`.
+    pub factor_seconds: f64,
+    /// Seconds applying the operator (solves and mass products).
+    pub apply_seconds: f64,
+    /// Seconds orthogonalising.
+    pub orthogonalise_seconds: f64,
+    /// Seconds in the small dense Rayleigh–Ritz problems and restarts.
+    pub rayleigh_ritz_seconds: f64,
+    /// Seconds checking residuals in f64.
+    pub residual_seconds: f64,
+    /// Non-zeros of the Cholesky factor.
+    pub factor_nnz: usize,
+}
+
+/// The lowest k eigenpairs of `L φ = λ M φ`.
+#[derive(Clone, Debug)]
+pub struct Eigenpairs {
+    /// Eigenvalues, ascending.
+    pub values: Vec<f64>,
+    /// N×k, column j is φ_j, M-orthonormal.
+    pub vectors: Mat<f64>,
+    /// Relative residual of each pair (see the module docs).
+    pub residuals: Vec<f64>,
+    /// How the solve went.
+    pub stats: SolveStats,
+}
+
+impl Eigenpairs {
+    /// Number of pairs.
+    pub fn len(&self) -> usize {
+        self.values.len()
+    }
+
+    /// True when no pair was computed.
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+
+    /// The largest relative residual.
+    pub fn max_residual(&self) -> f64 {
+        self.residuals.iter().cloned().fold(0.0, f64::max)
+    }
+
+    /// λ₁, the first non-zero eigenvalue (the ADF's time scale).
+    pub fn lambda1(&self) -> Option<f64> {
+        self.values.get(1).copied()
+    }
+}
+
+/// A solver that can be asked repeatedly for more pairs, reusing its set-up (factorisation).
+pub trait EigenSolver {
+    /// The lowest `k` eigenpairs.
+    fn solve(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs>;
+}
+
+/// Creates the solver of a backend for an operator.
+pub fn solver<'a>(
+    op: &'a LaplaceBeltrami,
+    backend: Backend,
+    options: &EigenOptions,
+    progress: &Progress,
+) -> Result<Box<dyn EigenSolver + 'a>> {
+    match backend {
+        Backend::Cpu => Ok(Box::new(ShiftInvertLanczos::new(
+            op,
+            options.clone(),
+            progress,
+        )?)),
+    }
+}
+
+/// The lowest `k` eigenpairs of `op` with the given backend.
+pub fn solve(
+    op: &LaplaceBeltrami,
+    k: usize,
+    backend: Backend,
+    options: &EigenOptions,
+    progress: &Progress,
+) -> Result<Eigenpairs> {
+    solver(op, backend, options, progress)?.solve(k, progress)
+}
+
+pub(crate) fn check_k(op: &LaplaceBeltrami, k: usize) -> Result<()> {
+    if k == 0 {
+        return Err(Error::InvalidRequest("k must be at least 1".into()));
+    }
+    if k > op.n() {
+        return Err(Error::InvalidRequest(format!(
+            "asked for {k} eigenpairs but the mesh has only {} vertices (at most {} are possible)",
+            op.n(),
+            op.n()
+        )));
+    }
+    Ok(())
+}
+
+/// `‖Lφ_j − λ_j Mφ_j‖₂ / (max(λ_j, λ₁)·‖Mφ_j‖₂)` for every column, in f64. λ₁ is taken as
+/// the second value (or the first when k = 1); the max keeps λ₀ ≈ 0 from dividing by zero.
+pub fn relative_residuals(op: &LaplaceBeltrami, values: &[f64], vectors: &Mat<f64>) -> Vec<f64> {
+    let n = op.n();
+    let lambda1 = values
+        .get(1)
+        .or(values.first())
+        .copied()
+        .unwrap_or(0.0)
+        .abs();
+    let mut lx = vec![0.0; n];
+    let mut mx = vec![0.0; n];
+    (0..values.len())
+        .map(|j| {
+            let x = vectors.col(j).try_as_col_major().unwrap().as_slice();
+            op.apply_stiffness(x, &mut lx);
+            op.mass.apply(x, &mut mx);
+            let mut r2 = 0.0;
+            let mut m2 = 0.0;
+            for i in 0..n {
+                let r = lx[i] - values[j] * mx[i];
+                r2 += r * r;
+                m2 += mx[i] * mx[i];
+            }
+            let scale = values[j].abs().max(lambda1).max(f64::MIN_POSITIVE);
+            r2.sqrt() / (scale * m2.sqrt())
+        })
+        .collect()
+}

@@ -1,0 +1,85 @@
+//! The one error type of the crate.
+
+use std::path::{Path, PathBuf};
+
+/// Everything that can go wrong in the pipeline.
+///
+/// Input problems name the file and, where known, the line or record; the CLI prints the
+/// `Display` form as its one-line error message.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The file could not be opened or read.
+    #[error("{path}: cannot read: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+    /// The file was read but its content is not a mesh we can use.
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, with a line or record number where there is one.
+        message: String,
+    },
+    /// The mesh was read but is unfit for the requested computation.
+    #[error("{context}: {message}")]
+    InvalidMesh {
+        /// The mesh's file name, or a description of a generated mesh.
+        context: String,
+        /// What is wrong and what can be done.
+        message: String,
+    },
+    /// A request that cannot be met (k larger than the mesh, bad parameter, ...).
+    #[error("{0}")]
+    InvalidRequest(String),
+    /// A numerical failure (factorisation, non-convergence).
+    #[error("{0}")]
+    Numerical(String),
+    /// An output could not be written.
+    #[error("{path}: cannot write: {source}")]
+    Write {
+        /// The output file.
+        path: PathBuf,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+}
+
+impl Error {
+    pub(crate) fn parse(path: &Path, message: impl Into<String>) -> Self {
+        Error::Parse {
+            path: path.to_path_buf(),
+            message: message.into(),
+        }
+    }
+
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    pub(crate) fn write(path: &Path, source: std::io::Error) -> Self {
+        Error::Write {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    /// Process exit code the CLI uses for this error: 3 for bad input (the file or the mesh),
+    /// 4 for requests that cannot be met, 1 for everything else. (2 is clap's usage error.)
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::Io { .. } | Error::Parse { .. } | Error::InvalidMesh { .. } => 3,
+            Error::InvalidRequest(_) => 4,
+            Error::Numerical(_) | Error::Write { .. } => 1,
+        }
+    }
+}
+
+/// The crate's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

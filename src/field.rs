@@ -1,0 +1,163 @@
+//! Stage 4: the Auto Diffusion Function (paper eq. 1).
+//!
+//! `ADF_t(x) = Σ_{i≥1} exp(−t λ_i/λ₁) φ_i(x)²` with M-orthonormal φ, summing every i whose
+//! weight is at least δ (default 0.01). Dividing by λ₁ makes it scale-invariant up to the
+//! factor 1/area that M-normalisation gives φ²: scaling a mesh by s multiplies ADF by 1/s².
+//! A cut that would fall inside a cluster of near-equal eigenvalues (relative spread below
+//! `cluster_rtol`) is moved past the cluster, since its members are an arbitrary basis of one
+//! eigenspace and only the whole cluster is invariant.
+
+use crate::eigen::{self, Backend, EigenOptions, Eigenpairs};
+use crate::error::{Error, Result};
+use crate::mesh::TriMesh;
+use crate::operator::LaplaceBeltrami;
+use crate::progress::Progress;
+use serde::Serialize;
+
+/// Parameters of the ADF truncation.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct AdfOptions {
+    /// Smallest weight `exp(−tλ_i/λ₁)` still summed (paper: 0.01).
+    pub delta: f64,
+    /// Consecutive eigenvalues closer than this (relative) count as one cluster.
+    pub cluster_rtol: f64,
+}
+
+impl Default for AdfOptions {
+    fn default() -> Self {
+        AdfOptions {
+            delta: 0.01,
+            cluster_rtol: 1e-3,
+        }
+    }
+}
+
+/// One ADF_t on every vertex.
+#[derive(Clone, Debug)]
+pub struct AdfField {
+    /// The scale t.
+    pub t: f64,
+    /// Per-vertex values.
+    pub values: Vec<f64>,
+    /// Eigenpairs summed (i = 1..=pairs_used; the constant φ₀ is left out as in the paper).
+    pub pairs_used: usize,
+    /// True when the δ cut was moved to complete a cluster.
+    pub cluster_extended: bool,
+}
+
+/// Largest eigenvalue with weight ≥ δ: `λ₁·ln(1/δ)/t`.
+pub fn cutoff_eigenvalue(lambda1: f64, t: f64, delta: f64) -> f64 {
+    lambda1 * (1.0 / delta).ln() / t
+}
+
+/// How many pairs i ≥ 1 the ADF at `t` sums, and whether the cut was moved past a cluster.
+/// `None` when the computed spectrum does not reach past the cut (more pairs are needed).
+pub fn pairs_needed(values: &[f64], t: f64, options: &AdfOptions) -> Option<(usize, bool)> {
+    let lambda1 = *values.get(1)?;
+    let cut = cutoff_eigenvalue(lambda1, t, options.delta);
+    // last index i ≥ 1 with weight ≥ δ
+    let mut last = 0;
+    while last + 1 < values.len() && values[last + 1] <= cut {
+        last += 1;
+    }
+    if last + 1 >= values.len() {
+        return None;
+    }
+    let mut extended = false;
+    while values[last + 1] <= values[last] * (1.0 + options.cluster_rtol) {
+        last += 1;
+        extended = true;
+        if last + 1 >= values.len() {
+            return None;
+        }
+    }
+    Some((last, extended))
+}
+
+/// Computes ADF_t from eigenpairs that reach far enough (see [`solve_for_adf`]).
+pub fn adf(pairs: &Eigenpairs, t: f64, options: &AdfOptions) -> Result<AdfField> {
+    if !(t > 0.0 && t.is_finite()) {
+        return Err(Error::InvalidRequest(format!(
+            "t must be positive, got {t}"
+        )));
+    }
+    let lambda1 = pairs.lambda1().filter(|&l| l > 0.0).ok_or_else(|| {
+        Error::InvalidRequest("the ADF needs λ₁ > 0 (at least two eigenpairs)".into())
+    })?;
+    let (used, extended) = pairs_needed(&pairs.values, t, options).ok_or_else(|| {
+        Error::InvalidRequest(format!(
+            "ADF at t = {t} needs eigenvalues up to {:.4e} but only {} pairs (up to {:.4e}) were computed",
+            cutoff_eigenvalue(lambda1, t, options.delta),
+            pairs.len(),
+            pairs.values.last().unwrap()
+        ))
+    })?;
+    let n = pairs.vectors.nrows();
+    let mut values = vec![0.0; n];
+    for i in 1..=used {
+        let w = (-t * pairs.values[i] / lambda1).exp();
+        let col = pairs.vectors.col(i);
+        for (x, v) in values.iter_mut().enumerate() {
+            let p = col[x];
+            *v += w * p * p;
+        }
+    }
+    Ok(AdfField {
+        t,
+        values,
+        pairs_used: used,
+        cluster_extended: extended,
+    })
+}
+
+/// Solves for as many eigenpairs as ADF at the smallest `t_min` needs: a first small solve
+/// finds λ₁, Weyl's law `N(λ) ≈ Aλ/4π` sizes the second, which grows until the spectrum
+/// passes the cut (and its cluster). The factorisation is shared by all solves.
+pub fn solve_for_adf(
+    op: &LaplaceBeltrami,
+    t_min: f64,
+    options: &AdfOptions,
+    backend: Backend,
+    eigen_options: &EigenOptions,
+    progress: &Progress,
+) -> Result<Eigenpairs> {
+    let n = op.n();
+    let mut solver = eigen::solver(op, backend, eigen_options, progress)?;
+    let mut k = n.min(16);
+    loop {
+        let pairs = solver.solve(k, progress)?;
+        if pairs_needed(&pairs.values, t_min, options).is_some() {
+            return Ok(pairs);
+        }
+        if k == n {
+            return Err(Error::InvalidRequest(format!(
+                "the mesh has only {n} vertices: ADF at t = {t_min} needs more eigenpairs than exist; use a larger t or a finer mesh"
+            )));
+        }
+        let lambda1 = pairs.values[1].max(f64::MIN_POSITIVE);
+        let cut = cutoff_eigenvalue(lambda1, t_min, options.delta);
+        let last = *pairs.values.last().unwrap();
+        let weyl = (op.area * cut / (4.0 * std::f64::consts::PI) * 1.15) as usize + 16;
+        let grow = ((k as f64) * (cut / last.max(f64::MIN_POSITIVE)) * 1.2) as usize + 8;
+        let next = if k <= 16 {
+            weyl.max(grow)
+        } else {
+            grow.max(k + k / 2)
+        };
+        k = next.min(n).max(k + 1);
+    }
+}
+
+/// Feature points: strict local maxima over the 1-ring, ties broken by vertex id (the same
+/// total order the Reeb graph uses).
+pub fn feature_points(mesh: &TriMesh, values: &[f64]) -> Vec<u32> {
+    let (offsets, nbrs) = mesh.vertex_neighbours();
+    let above = |a: usize, b: usize| (values[a], a) > (values[b], b);
+    (0..mesh.num_vertices())
+        .filter(|&v| {
+            let ring = &nbrs[offsets[v]..offsets[v + 1]];
+            !ring.is_empty() && ring.iter().all(|&u| above(v, u as usize))
+        })
+        .map(|v| v as u32)
+        .collect()
+}

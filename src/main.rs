@@ -1,0 +1,588 @@
+//! The `adf` command line: a thin layer over the library.
+
+use adf::eigen::{self, Backend, EigenOptions, Eigenpairs};
+use adf::error::{Error, Result};
+use adf::field::{self, AdfOptions};
+use adf::mesh::{self, TriMesh};
+use adf::operator::{LaplaceBeltrami, MassKind};
+use adf::output;
+use adf::progress::Progress;
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(
+    name = "adf",
+    version,
+    about = "Spectral shape analysis with the Auto Diffusion Function"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Report a mesh's size, topology and defects.
+    Info {
+        /// Mesh file (.obj, .off, .ply).
+        mesh: PathBuf,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Compute the lowest k eigenpairs of L φ = λ M φ.
+    Eigen {
+        /// Mesh file (.obj, .off, .ply).
+        mesh: PathBuf,
+        /// Number of eigenpairs, λ₀ ≈ 0 included.
+        #[arg(short)]
+        k: usize,
+        /// Folder for evals.npy (k) and evecs.npy (N×k, column j = φ_j).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        solver: SolverArgs,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Compute ADF_t for one or more t.
+    Field {
+        /// Mesh file (.obj, .off, .ply).
+        mesh: PathBuf,
+        /// Scale parameter t (repeat for several).
+        #[arg(short, required = true)]
+        t: Vec<f64>,
+        /// Smallest eigenpair weight exp(−tλ_i/λ₁) summed.
+        #[arg(long, default_value_t = 0.01)]
+        delta: f64,
+        /// Output: FILE.npy (N or N×T, f64) or FILE.ply (mesh with one property per t).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        solver: SolverArgs,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Run the whole pipeline on the shipped demo mesh (Keenan Crane's spot).
+    Demo {
+        /// Output folder.
+        #[arg(long, default_value = "adf-demo")]
+        out: PathBuf,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Write a generated mesh (for tests and benchmarks) as OBJ.
+    Generate {
+        /// Which shape.
+        shape: Shape,
+        /// Icosphere subdivision level / grid cells per side / torus segments.
+        #[arg(long, default_value_t = 5)]
+        level: usize,
+        /// Output file (.obj).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Shape {
+    Icosphere,
+    Square,
+    Torus,
+}
+
+#[derive(Args, Clone)]
+struct Common {
+    /// Print a JSON summary on stdout (everything else goes to stderr).
+    #[arg(long)]
+    json: bool,
+    /// No progress output.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BackendArg {
+    /// Shift-invert block Lanczos on a sparse Cholesky factor (f64).
+    Cpu,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum MassArg {
+    Lumped,
+    Fem,
+}
+
+#[derive(Args, Clone)]
+struct SolverArgs {
+    /// Eigen backend.
+    #[arg(long, value_enum, default_value = "cpu")]
+    backend: BackendArg,
+    /// Mass matrix.
+    #[arg(long, value_enum, default_value = "lumped")]
+    mass: MassArg,
+    /// Target relative residual ‖Lφ − λMφ‖ / (max(λ,λ₁)‖Mφ‖).
+    #[arg(long, default_value_t = 1e-8)]
+    tolerance: f64,
+    /// Krylov block size.
+    #[arg(long, default_value_t = 16)]
+    block_size: usize,
+    /// Seed of the random start block.
+    #[arg(long, default_value_t = 0x05ee_dadf)]
+    seed: u64,
+    /// Threads for dense products (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+}
+
+impl SolverArgs {
+    fn backend(&self) -> Backend {
+        match self.backend {
+            BackendArg::Cpu => Backend::Cpu,
+        }
+    }
+    fn mass(&self) -> MassKind {
+        match self.mass {
+            MassArg::Lumped => MassKind::Lumped,
+            MassArg::Fem => MassKind::Fem,
+        }
+    }
+    fn options(&self) -> Result<EigenOptions> {
+        if !(self.tolerance > 0.0 && self.tolerance < 1.0) {
+            return Err(Error::InvalidRequest(format!(
+                "--tolerance must be in (0, 1), got {}",
+                self.tolerance
+            )));
+        }
+        Ok(EigenOptions {
+            tolerance: self.tolerance,
+            block_size: self.block_size.max(1),
+            seed: self.seed,
+            threads: self.threads,
+            ..Default::default()
+        })
+    }
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("adf: error: {e}");
+        std::process::exit(e.exit_code());
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Info { mesh, common } => info(&mesh, &common),
+        Command::Eigen {
+            mesh,
+            k,
+            out,
+            solver,
+            common,
+        } => eigen_command(&mesh, k, out.as_deref(), &solver, &common),
+        Command::Field {
+            mesh,
+            t,
+            delta,
+            out,
+            solver,
+            common,
+        } => field_command(&mesh, &t, delta, out.as_deref(), &solver, &common),
+        Command::Demo { out, common } => demo(&out, &common),
+        Command::Generate { shape, level, out } => {
+            let m = match shape {
+                Shape::Icosphere => mesh::icosphere(level as u32),
+                Shape::Square => mesh::grid_square(level),
+                Shape::Torus => mesh::torus(1.0, 0.4, 3 * level, level),
+            };
+            output::write_obj(&out, &m)?;
+            eprintln!(
+                "wrote {} ({} vertices, {} faces)",
+                out.display(),
+                m.num_vertices(),
+                m.num_faces()
+            );
+            Ok(())
+        }
+    }
+}
+
+/// Peak resident memory of this process (Linux), for benchmarks and JSON summaries.
+fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+fn print_json(v: &Value) {
+    println!("{}", serde_json::to_string_pretty(v).unwrap());
+}
+
+fn info(path: &Path, common: &Common) -> Result<()> {
+    let m = mesh::load(path)?;
+    let r = m.report();
+    if common.json {
+        let mut v = serde_json::to_value(&r).unwrap();
+        v["file"] = json!(path.display().to_string());
+        v["closed_manifold"] = json!(r.is_closed_manifold());
+        print_json(&v);
+        return Ok(());
+    }
+    println!("{}", path.display());
+    println!(
+        "  vertices {}  faces {}  edges {}",
+        r.vertices, r.faces, r.edges
+    );
+    println!(
+        "  boundary edges {} in {} loops{}",
+        r.boundary_edges,
+        r.boundary_loops,
+        if r.boundary_edges > 0 {
+            " (natural Neumann boundary conditions)"
+        } else {
+            ""
+        }
+    );
+    println!(
+        "  non-manifold edges {}  non-manifold vertices {}  unreferenced vertices {}",
+        r.nonmanifold_edges, r.nonmanifold_vertices, r.unreferenced_vertices
+    );
+    println!(
+        "  components {}  euler {}  genus {}  consistently oriented {}",
+        r.components,
+        r.euler,
+        r.genus
+            .map(|g| g.to_string())
+            .unwrap_or_else(|| "n/a (not a closed manifold)".into()),
+        r.consistently_oriented
+    );
+    println!(
+        "  zero-area faces {}  repeated-index faces {}",
+        r.zero_area_faces, r.repeated_index_faces
+    );
+    println!(
+        "  bounding box {:?} – {:?}  area {:.6e}",
+        r.bounding_box[0], r.bounding_box[1], r.area
+    );
+    Ok(())
+}
+
+struct Prepared {
+    mesh: TriMesh,
+    op: LaplaceBeltrami,
+    operator_seconds: f64,
+}
+
+fn prepare(path: &Path, mass: MassKind) -> Result<Prepared> {
+    let t = Instant::now();
+    let mesh = mesh::load(path)?;
+    mesh.check_analysable()?;
+    let op = LaplaceBeltrami::new(&mesh, mass)?;
+    Ok(Prepared {
+        mesh,
+        op,
+        operator_seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+fn eigen_json(p: &Prepared, pairs: &Eigenpairs, solve_seconds: f64, total: f64) -> Value {
+    json!({
+        "vertices": p.mesh.num_vertices(),
+        "faces": p.mesh.num_faces(),
+        "k": pairs.len(),
+        "backend": pairs.stats.backend,
+        "mass": p.op.mass.kind(),
+        "eigenvalues": pairs.values,
+        "max_relative_residual": pairs.max_residual(),
+        "seconds": { "operator": p.operator_seconds, "solve": solve_seconds, "total": total },
+        "solver": pairs.stats,
+        "peak_rss_bytes": peak_rss_bytes(),
+    })
+}
+
+fn eigen_command(
+    path: &Path,
+    k: usize,
+    out: Option<&Path>,
+    solver: &SolverArgs,
+    common: &Common,
+) -> Result<()> {
+    let start = Instant::now();
+    let options = solver.options()?;
+    let p = prepare(path, solver.mass())?;
+    let progress = Progress::terminal(common.quiet);
+    let t = Instant::now();
+    let pairs = eigen::solve(&p.op, k, solver.backend(), &options, &progress)?;
+    let solve_seconds = t.elapsed().as_secs_f64();
+    progress.finish();
+    if let Some(dir) = out {
+        std::fs::create_dir_all(dir).map_err(|e| Error::Write {
+            path: dir.to_path_buf(),
+            source: e,
+        })?;
+        let (evals, evecs) = (dir.join("evals.npy"), dir.join("evecs.npy"));
+        output::refuse_overwriting_input(&evals, &[path])?;
+        output::refuse_overwriting_input(&evecs, &[path])?;
+        output::write_npy(&evals, &[k], |i| pairs.values[i])?;
+        let n = p.mesh.num_vertices();
+        output::write_npy(&evecs, &[n, k], |i| pairs.vectors[(i / k, i % k)])?;
+    }
+    let total = start.elapsed().as_secs_f64();
+    if common.json {
+        print_json(&eigen_json(&p, &pairs, solve_seconds, total));
+    } else {
+        println!(
+            "{}: {} eigenpairs in {:.2} s (operator {:.2} s, solve {:.2} s), max relative residual {:.2e}",
+            path.display(),
+            k,
+            total,
+            p.operator_seconds,
+            solve_seconds,
+            pairs.max_residual()
+        );
+        let show: Vec<String> = pairs
+            .values
+            .iter()
+            .take(12)
+            .map(|v| format!("{v:.6}"))
+            .collect();
+        println!(
+            "  λ = [{}{}]",
+            show.join(", "),
+            if k > 12 { ", …" } else { "" }
+        );
+        if let Some(dir) = out {
+            println!(
+                "  wrote {}/evals.npy and {}/evecs.npy",
+                dir.display(),
+                dir.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+struct FieldResult {
+    fields: Vec<field::AdfField>,
+    pairs: Eigenpairs,
+    json: Value,
+}
+
+fn compute_fields(
+    p: &Prepared,
+    ts: &[f64],
+    delta: f64,
+    solver: &SolverArgs,
+    progress: &Progress,
+) -> Result<FieldResult> {
+    if !(delta > 0.0 && delta < 1.0) {
+        return Err(Error::InvalidRequest(format!(
+            "--delta must be in (0, 1), got {delta}"
+        )));
+    }
+    if let Some(bad) = ts.iter().find(|t| !(**t > 0.0 && t.is_finite())) {
+        return Err(Error::InvalidRequest(format!(
+            "-t must be positive, got {bad}"
+        )));
+    }
+    let adf_options = AdfOptions {
+        delta,
+        ..Default::default()
+    };
+    let t_min = ts.iter().cloned().fold(f64::INFINITY, f64::min);
+    let t0 = Instant::now();
+    let pairs = field::solve_for_adf(
+        &p.op,
+        t_min,
+        &adf_options,
+        solver.backend(),
+        &solver.options()?,
+        progress,
+    )?;
+    let solve_seconds = t0.elapsed().as_secs_f64();
+    let mut fields = Vec::new();
+    let mut per_t = Vec::new();
+    for &t in ts {
+        let f = field::adf(&pairs, t, &adf_options)?;
+        let n = f.values.len() as f64;
+        let features = field::feature_points(&p.mesh, &f.values);
+        per_t.push(json!({
+            "t": t,
+            "eigenpairs_used": f.pairs_used,
+            "cluster_extended": f.cluster_extended,
+            "min": f.values.iter().cloned().fold(f64::INFINITY, f64::min),
+            "max": f.values.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+            "mean": f.values.iter().sum::<f64>() / n,
+            "feature_points": features,
+        }));
+        fields.push(f);
+    }
+    let json = json!({
+        "vertices": p.mesh.num_vertices(),
+        "faces": p.mesh.num_faces(),
+        "eigenpairs_computed": pairs.len(),
+        "lambda1": pairs.values[1],
+        "max_relative_residual": pairs.max_residual(),
+        "backend": pairs.stats.backend,
+        "delta": delta,
+        "fields": per_t,
+        "seconds": { "operator": p.operator_seconds, "solve": solve_seconds },
+    });
+    Ok(FieldResult {
+        fields,
+        pairs,
+        json,
+    })
+}
+
+fn t_name(t: f64) -> String {
+    format!("adf_t{t}")
+}
+
+fn write_fields(
+    out: &Path,
+    mesh_path: &Path,
+    p: &Prepared,
+    fields: &[field::AdfField],
+) -> Result<()> {
+    output::refuse_overwriting_input(out, &[mesh_path])?;
+    let ext = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    match ext.as_str() {
+        "npy" => {
+            let n = p.mesh.num_vertices();
+            if fields.len() == 1 {
+                output::write_npy(out, &[n], |i| fields[0].values[i])
+            } else {
+                let c = fields.len();
+                output::write_npy(out, &[n, c], |i| fields[i % c].values[i / c])
+            }
+        }
+        "ply" => {
+            let props: Vec<(String, &[f64])> = fields
+                .iter()
+                .map(|f| (t_name(f.t), f.values.as_slice()))
+                .collect();
+            output::write_ply_with_values(out, &p.mesh, &props)
+        }
+        _ => Err(Error::InvalidRequest(format!(
+            "{}: --out must end in .npy or .ply",
+            out.display()
+        ))),
+    }
+}
+
+fn field_command(
+    path: &Path,
+    ts: &[f64],
+    delta: f64,
+    out: Option<&Path>,
+    solver: &SolverArgs,
+    common: &Common,
+) -> Result<()> {
+    let p = prepare(path, solver.mass())?;
+    let progress = Progress::terminal(common.quiet);
+    let r = compute_fields(&p, ts, delta, solver, &progress)?;
+    progress.finish();
+    if let Some(out) = out {
+        write_fields(out, path, &p, &r.fields)?;
+    }
+    if common.json {
+        print_json(&r.json);
+    } else {
+        println!(
+            "{}: {} eigenpairs (λ₁ = {:.6e}), max relative residual {:.2e}",
+            path.display(),
+            r.pairs.len(),
+            r.pairs.values[1],
+            r.pairs.max_residual()
+        );
+        for (f, j) in r.fields.iter().zip(r.json["fields"].as_array().unwrap()) {
+            println!(
+                "  t = {}: {} pairs{}, range [{:.4e}, {:.4e}], {} feature points",
+                f.t,
+                f.pairs_used,
+                if f.cluster_extended {
+                    " (cut moved to complete a cluster)"
+                } else {
+                    ""
+                },
+                j["min"].as_f64().unwrap(),
+                j["max"].as_f64().unwrap(),
+                j["feature_points"].as_array().unwrap().len()
+            );
+        }
+        if let Some(out) = out {
+            println!("  wrote {}", out.display());
+        }
+    }
+    Ok(())
+}
+
+const DEMO_MESH: &[u8] = include_bytes!("../assets/spot.obj");
+
+fn demo(out: &Path, common: &Common) -> Result<()> {
+    let start = Instant::now();
+    std::fs::create_dir_all(out).map_err(|e| Error::Write {
+        path: out.to_path_buf(),
+        source: e,
+    })?;
+    let mesh_path = out.join("spot.obj");
+    output::write_atomic(&mesh_path, |w| std::io::Write::write_all(w, DEMO_MESH))?;
+    let p = prepare(&mesh_path, MassKind::Lumped)?;
+    let report = p.mesh.report();
+    let solver = SolverArgs {
+        backend: BackendArg::Cpu,
+        mass: MassArg::Lumped,
+        tolerance: 1e-8,
+        block_size: 16,
+        seed: 0x05ee_dadf,
+        threads: 0,
+    };
+    let ts = [2.0, 0.5, 1.0 / 32.0];
+    let progress = Progress::terminal(common.quiet);
+    let r = compute_fields(&p, &ts, 0.01, &solver, &progress)?;
+    progress.finish();
+    let k = r.pairs.len();
+    let n = p.mesh.num_vertices();
+    output::write_npy(&out.join("evals.npy"), &[k], |i| r.pairs.values[i])?;
+    output::write_npy(&out.join("evecs.npy"), &[n, k], |i| {
+        r.pairs.vectors[(i / k, i % k)]
+    })?;
+    write_fields(&out.join("adf.ply"), &mesh_path, &p, &r.fields)?;
+    write_fields(&out.join("adf.npy"), &mesh_path, &p, &r.fields)?;
+    let summary = json!({
+        "mesh": "spot.obj (Keenan Crane, public domain)",
+        "info": report,
+        "field": r.json,
+        "outputs": ["spot.obj", "evals.npy", "evecs.npy", "adf.npy", "adf.ply", "summary.json"],
+        "seconds_total": start.elapsed().as_secs_f64(),
+    });
+    output::write_atomic(&out.join("summary.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &summary).map_err(std::io::Error::other)?;
+        std::io::Write::write_all(w, b"\n")
+    })?;
+    if common.json {
+        print_json(&summary);
+    } else {
+        println!(
+            "adf demo: spot ({} vertices), {} eigenpairs, ADF at t = 2, 1/2, 1/32 in {:.2} s",
+            n,
+            k,
+            start.elapsed().as_secs_f64()
+        );
+        println!(
+            "  outputs in {}/: evals.npy evecs.npy adf.npy adf.ply summary.json",
+            out.display()
+        );
+    }
+    Ok(())
+}

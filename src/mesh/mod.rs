@@ -1,0 +1,160 @@
+//! Stage 1: triangle meshes — reading (OBJ, OFF, PLY), generating, and checking topology.
+//!
+//! A [`TriMesh`] is exactly what the file said: every vertex in file order (also unreferenced
+//! ones) and every face, polygons fan-triangulated. [`TriMesh::report`] measures what it is
+//! (manifoldness, boundary, components, genus, degenerate faces), and
+//! [`TriMesh::check_analysable`] turns that report into a clear error for the spectral stages.
+
+mod generate;
+mod read;
+mod topology;
+
+pub use generate::{grid_square, icosphere, torus};
+pub use read::load;
+pub use topology::MeshReport;
+
+use crate::error::{Error, Result};
+
+/// A triangle mesh: vertex positions and faces as vertex-index triples.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TriMesh {
+    /// Vertex positions, in input order.
+    pub positions: Vec<[f64; 3]>,
+    /// Triangles as indices into `positions`, counter-clockwise seen from outside.
+    pub faces: Vec<[u32; 3]>,
+    /// Where the mesh came from (file name or generator), used in error messages.
+    pub name: String,
+}
+
+impl TriMesh {
+    /// Builds a mesh from positions and faces, checking that indices are in range and
+    /// coordinates finite.
+    pub fn new(
+        positions: Vec<[f64; 3]>,
+        faces: Vec<[u32; 3]>,
+        name: impl Into<String>,
+    ) -> Result<Self> {
+        let name = name.into();
+        if let Some((i, p)) = positions
+            .iter()
+            .enumerate()
+            .find(|(_, p)| p.iter().any(|c| !c.is_finite()))
+        {
+            return Err(Error::InvalidMesh {
+                context: name,
+                message: format!("vertex {i} has a non-finite coordinate {p:?}"),
+            });
+        }
+        let n = positions.len();
+        if let Some((f, t)) = faces
+            .iter()
+            .enumerate()
+            .find(|(_, t)| t.iter().any(|&v| v as usize >= n))
+        {
+            return Err(Error::InvalidMesh {
+                context: name,
+                message: format!(
+                    "face {f} refers to vertex {t:?} but the mesh has only {n} vertices"
+                ),
+            });
+        }
+        Ok(TriMesh {
+            positions,
+            faces,
+            name,
+        })
+    }
+
+    /// Number of vertices (including unreferenced ones).
+    pub fn num_vertices(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Number of triangles.
+    pub fn num_faces(&self) -> usize {
+        self.faces.len()
+    }
+
+    /// Total surface area.
+    pub fn area(&self) -> f64 {
+        self.faces.iter().map(|f| self.face_area(f)).sum()
+    }
+
+    /// Area of one triangle.
+    pub fn face_area(&self, f: &[u32; 3]) -> f64 {
+        let [a, b, c] = f.map(|v| self.positions[v as usize]);
+        0.5 * norm(cross(sub(b, a), sub(c, a)))
+    }
+
+    /// Applies `p ↦ s·R·p + t` to every vertex (R a rotation given as a row-major 3×3 matrix).
+    pub fn transformed(
+        &self,
+        rotation: [[f64; 3]; 3],
+        scale: f64,
+        translation: [f64; 3],
+    ) -> TriMesh {
+        let positions = self
+            .positions
+            .iter()
+            .map(|p| {
+                let mut q = [0.0; 3];
+                for (r, qr) in q.iter_mut().enumerate() {
+                    *qr = scale
+                        * (rotation[r][0] * p[0] + rotation[r][1] * p[1] + rotation[r][2] * p[2])
+                        + translation[r];
+                }
+                q
+            })
+            .collect();
+        TriMesh {
+            positions,
+            faces: self.faces.clone(),
+            name: self.name.clone(),
+        }
+    }
+
+    /// Vertex adjacency (1-rings) as compressed rows: `neighbours[offsets[v]..offsets[v+1]]`.
+    pub fn vertex_neighbours(&self) -> (Vec<usize>, Vec<u32>) {
+        let n = self.num_vertices();
+        let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(self.faces.len() * 6);
+        for f in &self.faces {
+            for e in 0..3 {
+                let (a, b) = (f[e], f[(e + 1) % 3]);
+                if a != b {
+                    pairs.push((a, b));
+                    pairs.push((b, a));
+                }
+            }
+        }
+        pairs.sort_unstable();
+        pairs.dedup();
+        let mut offsets = vec![0usize; n + 1];
+        for &(a, _) in &pairs {
+            offsets[a as usize + 1] += 1;
+        }
+        for v in 0..n {
+            offsets[v + 1] += offsets[v];
+        }
+        (offsets, pairs.into_iter().map(|(_, b)| b).collect())
+    }
+}
+
+pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+pub(crate) fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+pub(crate) fn norm(a: [f64; 3]) -> f64 {
+    dot(a, a).sqrt()
+}

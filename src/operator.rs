@@ -1,0 +1,236 @@
+//! Stage 2: the discrete Laplace–Beltrami operator — cotangent stiffness `L` and mass `M`.
+//!
+//! Conventions: `L_ij = −½(cot α_ij + cot β_ij)` for each edge ij (α, β the angles opposite
+//! it), `L_ii = −Σ_j L_ij`, so `L` is symmetric positive semi-definite with `L·1 = 0`; open
+//! boundaries get natural (Neumann) conditions. `M` is the barycentric lumped mass (a third
+//! of each incident triangle's area per vertex) or the consistent P1 FEM mass. The
+//! generalised problem `L φ = λ M φ` then has, on the unit sphere, eigenvalues → l(l+1).
+
+use crate::error::{Error, Result};
+use crate::mesh::{TriMesh, cross, dot, norm, sub};
+use serde::Serialize;
+
+/// Which mass matrix to build.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum MassKind {
+    /// Diagonal, area/3 of each incident triangle (the default).
+    #[default]
+    Lumped,
+    /// Consistent P1 finite-element mass: `A/6` on the diagonal, `A/12` off it, per triangle.
+    Fem,
+}
+
+/// A square sparse matrix in compressed-row form with sorted column indices per row.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CsrMatrix {
+    /// Dimension.
+    pub n: usize,
+    /// Row `i` occupies `row_ptr[i]..row_ptr[i+1]` of `cols` / `vals`.
+    pub row_ptr: Vec<usize>,
+    /// Column indices.
+    pub cols: Vec<u32>,
+    /// Values.
+    pub vals: Vec<f64>,
+}
+
+impl CsrMatrix {
+    /// Assembles from (row, col, value) triplets, summing duplicates.
+    pub fn from_triplets(n: usize, mut t: Vec<(u32, u32, f64)>) -> Self {
+        t.sort_unstable_by_key(|&(r, c, _)| (r, c));
+        let mut row_ptr = vec![0usize; n + 1];
+        let mut cols = Vec::with_capacity(t.len());
+        let mut vals: Vec<f64> = Vec::with_capacity(t.len());
+        let mut last: Option<(u32, u32)> = None;
+        for (r, c, v) in t {
+            if last == Some((r, c)) {
+                *vals.last_mut().unwrap() += v;
+            } else {
+                cols.push(c);
+                vals.push(v);
+                row_ptr[r as usize + 1] += 1;
+                last = Some((r, c));
+            }
+        }
+        for i in 0..n {
+            row_ptr[i + 1] += row_ptr[i];
+        }
+        CsrMatrix {
+            n,
+            row_ptr,
+            cols,
+            vals,
+        }
+    }
+
+    /// Number of stored entries.
+    pub fn nnz(&self) -> usize {
+        self.vals.len()
+    }
+
+    /// `y = A x` for one vector.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        for (i, yi) in y.iter_mut().enumerate().take(self.n) {
+            let r = self.row_ptr[i]..self.row_ptr[i + 1];
+            *yi = self.vals[r.clone()]
+                .iter()
+                .zip(&self.cols[r])
+                .map(|(v, &c)| v * x[c as usize])
+                .sum();
+        }
+    }
+
+    /// Entry (i, j), zero where not stored.
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        let r = self.row_ptr[i]..self.row_ptr[i + 1];
+        match self.cols[r.clone()].binary_search(&(j as u32)) {
+            Ok(p) => self.vals[r.start + p],
+            Err(_) => 0.0,
+        }
+    }
+}
+
+/// The mass matrix.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Mass {
+    /// Diagonal entries.
+    Lumped(Vec<f64>),
+    /// Sparse consistent mass.
+    Fem(CsrMatrix),
+}
+
+impl Mass {
+    /// `y = M x` for one vector.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        match self {
+            Mass::Lumped(d) => {
+                for ((yi, xi), di) in y.iter_mut().zip(x).zip(d) {
+                    *yi = di * xi;
+                }
+            }
+            Mass::Fem(m) => m.apply(x, y),
+        }
+    }
+
+    /// The lumped (row-sum) diagonal; for the lumped mass, the mass itself.
+    pub fn diagonal(&self) -> Vec<f64> {
+        match self {
+            Mass::Lumped(d) => d.clone(),
+            Mass::Fem(m) => (0..m.n)
+                .map(|i| m.vals[m.row_ptr[i]..m.row_ptr[i + 1]].iter().sum())
+                .collect(),
+        }
+    }
+
+    /// Which kind this is.
+    pub fn kind(&self) -> MassKind {
+        match self {
+            Mass::Lumped(_) => MassKind::Lumped,
+            Mass::Fem(_) => MassKind::Fem,
+        }
+    }
+}
+
+/// The pair (L, M) of a mesh.
+#[derive(Clone, Debug)]
+pub struct LaplaceBeltrami {
+    /// Cotangent stiffness, symmetric, diagonal included.
+    pub stiffness: CsrMatrix,
+    /// Mass.
+    pub mass: Mass,
+    /// Total area (Σ M).
+    pub area: f64,
+    /// Triangles that contributed nothing because their area is zero to rounding.
+    pub skipped_degenerate_faces: usize,
+}
+
+impl LaplaceBeltrami {
+    /// Builds L and M for a mesh. Degenerate (zero-area) triangles contribute nothing to
+    /// either matrix, so no NaN or ∞ can enter; a vertex left with zero mass is an error.
+    pub fn new(mesh: &TriMesh, mass: MassKind) -> Result<Self> {
+        let n = mesh.num_vertices();
+        let scale = mesh.bbox_diagonal();
+        let mut lt: Vec<(u32, u32, f64)> = Vec::with_capacity(mesh.faces.len() * 12);
+        let mut mt: Vec<(u32, u32, f64)> = Vec::new();
+        let mut lumped = vec![0.0; n];
+        let mut skipped = 0;
+        for f in &mesh.faces {
+            let p = f.map(|v| mesh.positions[v as usize]);
+            let double_area = norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
+            if !(double_area > 1e-14 * scale * scale) {
+                skipped += 1;
+                continue;
+            }
+            let area = 0.5 * double_area;
+            for k in 0..3 {
+                // Angle at corner k is opposite edge (i, j).
+                let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+                let (u, v) = (sub(p[i], p[k]), sub(p[j], p[k]));
+                let cot = dot(u, v) / norm(cross(u, v)).max(1e-300);
+                let w = 0.5 * cot;
+                let (a, b) = (f[i], f[j]);
+                lt.push((a, b, -w));
+                lt.push((b, a, -w));
+                lt.push((a, a, w));
+                lt.push((b, b, w));
+            }
+            for &v in f {
+                lumped[v as usize] += area / 3.0;
+            }
+            if mass == MassKind::Fem {
+                for a in 0..3 {
+                    for b in 0..3 {
+                        mt.push((f[a], f[b], if a == b { area / 6.0 } else { area / 12.0 }));
+                    }
+                }
+            }
+        }
+        if let Some(v) = lumped.iter().position(|&m| !(m > 0.0)) {
+            return Err(Error::InvalidMesh {
+                context: mesh.name.clone(),
+                message: format!("vertex {v} has no non-degenerate triangle around it (zero mass)"),
+            });
+        }
+        let area = lumped.iter().sum();
+        let mass = match mass {
+            MassKind::Lumped => Mass::Lumped(lumped),
+            MassKind::Fem => Mass::Fem(CsrMatrix::from_triplets(n, mt)),
+        };
+        Ok(LaplaceBeltrami {
+            stiffness: CsrMatrix::from_triplets(n, lt),
+            mass,
+            area,
+            skipped_degenerate_faces: skipped,
+        })
+    }
+
+    /// Dimension (number of vertices).
+    pub fn n(&self) -> usize {
+        self.stiffness.n
+    }
+
+    /// `y = L x` in edge-difference form `Σ_j w_ij (x_i − x_j)`: exact zero on constants and
+    /// no cancellation between a large diagonal and its row, which keeps small eigenvalues'
+    /// relative accuracy.
+    pub fn apply_stiffness(&self, x: &[f64], y: &mut [f64]) {
+        let l = &self.stiffness;
+        for i in 0..l.n {
+            let xi = x[i];
+            let mut s = 0.0;
+            for p in l.row_ptr[i]..l.row_ptr[i + 1] {
+                let j = l.cols[p] as usize;
+                if j != i {
+                    s -= l.vals[p] * (xi - x[j]);
+                }
+            }
+            y[i] = s;
+        }
+    }
+
+    /// A shift of the scale of λ₁, `4π / area` (the unit sphere's is 1, λ₁ = 2), used by
+    /// shift-invert solvers: large enough that `L + σM` is well conditioned, small enough
+    /// that the lowest eigenvalues stay well separated after inversion.
+    pub fn natural_shift(&self) -> f64 {
+        4.0 * std::f64::consts::PI / self.area
+    }
+}

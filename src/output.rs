@@ -1,0 +1,193 @@
+//! Stage 6: outputs — NumPy `.npy` arrays and PLY meshes with per-vertex values.
+//!
+//! Every file is written to a temporary sibling and renamed into place, so an interrupted
+//! run never leaves a truncated file and a previous output stays intact until the new one
+//! is complete.
+
+use crate::error::{Error, Result};
+use crate::mesh::TriMesh;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Writes `path` atomically: `write` fills a temporary file beside it, which is then renamed.
+pub fn write_atomic(
+    path: &Path,
+    write: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .ok_or_else(|| Error::write(path, std::io::Error::other("not a file path")))?;
+    let tmp: PathBuf = dir.join(format!(
+        ".{}.tmp-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let result = (|| {
+        let file = File::create(&tmp)?;
+        let mut w = BufWriter::with_capacity(1 << 20, file);
+        write(&mut w)?;
+        let file = w.into_inner().map_err(|e| e.into_error())?;
+        file.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::write(path, e));
+    }
+    Ok(())
+}
+
+fn npy_header(shape: &[usize]) -> Vec<u8> {
+    let shape_str = match shape {
+        [n] => format!("({n},)"),
+        dims => format!(
+            "({})",
+            dims.iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    };
+    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape_str}, }}");
+    // Magic (6) + version (2) + length (2) + header + '\n' is a multiple of 64.
+    let total = 10 + header.len() + 1;
+    header.push_str(&" ".repeat(total.div_ceil(64) * 64 - total));
+    header.push('\n');
+    let mut out = Vec::with_capacity(10 + header.len());
+    out.extend_from_slice(b"\x93NUMPY\x01\x00");
+    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    out.extend_from_slice(header.as_bytes());
+    out
+}
+
+/// Writes an f64 array of the given shape (C order: the last index varies fastest).
+/// `value(flat_index)` supplies the elements in that order.
+pub fn write_npy(path: &Path, shape: &[usize], value: impl Fn(usize) -> f64) -> Result<()> {
+    let count: usize = shape.iter().product();
+    write_atomic(path, |w| {
+        w.write_all(&npy_header(shape))?;
+        for i in 0..count {
+            w.write_all(&value(i).to_le_bytes())?;
+        }
+        Ok(())
+    })
+}
+
+/// Reads back an f64 `.npy` written by [`write_npy`] (or NumPy): shape and data.
+pub fn read_npy(path: &Path) -> Result<(Vec<usize>, Vec<f64>)> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bad = |m: &str| Error::parse(path, format!("not a readable .npy: {m}"));
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err(bad("missing magic"));
+    }
+    let (hlen, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        _ => {
+            if bytes.len() < 12 {
+                return Err(bad("short header"));
+            }
+            (
+                u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+                12,
+            )
+        }
+    };
+    let header = std::str::from_utf8(
+        bytes
+            .get(start..start + hlen)
+            .ok_or_else(|| bad("short header"))?,
+    )
+    .map_err(|_| bad("header is not text"))?;
+    if !header.contains("'<f8'") || header.contains("'fortran_order': True") {
+        return Err(bad("only little-endian f64 in C order is supported"));
+    }
+    let shape_text = header
+        .split("'shape':")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .ok_or_else(|| bad("no shape"))?;
+    let shape: Vec<usize> = shape_text
+        .trim_start_matches([' ', '('])
+        .split(',')
+        .filter_map(|s| s.trim().parse().ok())
+        .collect();
+    let data: Vec<f64> = bytes[start + hlen..]
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    if data.len() != shape.iter().product::<usize>() {
+        return Err(bad("data length does not match the shape"));
+    }
+    Ok((shape, data))
+}
+
+/// Writes the mesh as binary little-endian PLY with one `float` vertex property per
+/// `(name, values)` pair; readable by MeshLab, ParaView, trimesh and Open3D.
+pub fn write_ply_with_values(
+    path: &Path,
+    mesh: &TriMesh,
+    properties: &[(String, &[f64])],
+) -> Result<()> {
+    write_atomic(path, |w| {
+        writeln!(
+            w,
+            "ply\nformat binary_little_endian 1.0\ncomment written by adf"
+        )?;
+        writeln!(w, "element vertex {}", mesh.num_vertices())?;
+        writeln!(w, "property float x\nproperty float y\nproperty float z")?;
+        for (name, _) in properties {
+            writeln!(w, "property float {name}")?;
+        }
+        writeln!(w, "element face {}", mesh.num_faces())?;
+        writeln!(w, "property list uchar int vertex_indices\nend_header")?;
+        for (i, p) in mesh.positions.iter().enumerate() {
+            for c in p {
+                w.write_all(&(*c as f32).to_le_bytes())?;
+            }
+            for (_, values) in properties {
+                w.write_all(&(values[i] as f32).to_le_bytes())?;
+            }
+        }
+        for f in &mesh.faces {
+            w.write_all(&[3u8])?;
+            for &v in f {
+                w.write_all(&(v as i32).to_le_bytes())?;
+            }
+        }
+        Ok(())
+    })
+}
+
+/// Writes a mesh as OBJ (used by `adf generate`).
+pub fn write_obj(path: &Path, mesh: &TriMesh) -> Result<()> {
+    write_atomic(path, |w| {
+        for p in &mesh.positions {
+            writeln!(w, "v {} {} {}", p[0], p[1], p[2])?;
+        }
+        for f in &mesh.faces {
+            writeln!(w, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1)?;
+        }
+        Ok(())
+    })
+}
+
+/// Refuses to write an output over one of the inputs.
+pub fn refuse_overwriting_input(output: &Path, inputs: &[&Path]) -> Result<()> {
+    let canon = |p: &Path| std::fs::canonicalize(p).ok();
+    if let Some(o) = canon(output) {
+        for i in inputs {
+            if canon(i).as_ref() == Some(&o) {
+                return Err(Error::InvalidRequest(format!(
+                    "{}: refusing to overwrite an input file with an output",
+                    output.display()
+                )));
+            }
+        }
+    }
+    Ok(())
+}
