@@ -52,7 +52,7 @@ enum Command {
         /// Mesh file (.obj, .off, .ply).
         mesh: PathBuf,
         /// Scale parameter t (repeat for several).
-        #[arg(short, required = true)]
+        #[arg(short, required = true, allow_negative_numbers = true)]
         t: Vec<f64>,
         /// Smallest eigenpair weight exp(−tλ_i/λ₁) summed.
         #[arg(long, default_value_t = 0.01)]

@@ -502,15 +502,18 @@ fn read_ply<R: BufRead>(mut reader: R, path: &Path, file_len: u64) -> Result<Par
     let body = file_len.saturating_sub(header_bytes);
     let mut min_bytes: u64 = 0;
     for el in &elements {
-        let per: u64 = el
-            .properties
-            .iter()
-            .map(|p| match p {
-                PlyProperty::Scalar(_, s) => s.size() as u64,
-                PlyProperty::List(_, c, _) => c.size() as u64,
-            })
-            .sum::<u64>()
-            .max(if format == PlyFormat::Ascii { 2 } else { 0 });
+        // Binary: the fixed sizes (lists at least their count); ASCII: a digit and a separator.
+        let per: u64 = if format == PlyFormat::Ascii {
+            2 * el.properties.len() as u64
+        } else {
+            el.properties
+                .iter()
+                .map(|p| match p {
+                    PlyProperty::Scalar(_, s) => s.size() as u64,
+                    PlyProperty::List(_, c, _) => c.size() as u64,
+                })
+                .sum()
+        };
         min_bytes = min_bytes.saturating_add(per.saturating_mul(el.count));
     }
     if min_bytes > body {

@@ -1,0 +1,218 @@
+//! The `adf` binary: outputs, JSON summaries, exit codes and error messages.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn adf(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_adf"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stdout_json(o: &Output) -> serde_json::Value {
+    assert!(
+        o.status.success(),
+        "adf failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).expect("stdout is one JSON document")
+}
+
+fn spot() -> String {
+    concat!(env!("CARGO_MANIFEST_DIR"), "/assets/spot.obj").to_string()
+}
+
+#[test]
+fn info_json_reports_topology() {
+    let v = stdout_json(&adf(&["info", &spot(), "--json"]));
+    assert_eq!(v["vertices"], 2930);
+    assert_eq!(v["faces"], 5856);
+    assert_eq!(v["genus"], 0);
+    assert_eq!(v["euler"], 2);
+    assert_eq!(v["closed_manifold"], true);
+    let open = stdout_json(&adf(&[
+        "info",
+        common::shared_mesh("flawed/alligator.obj")
+            .to_str()
+            .unwrap(),
+        "--json",
+    ]));
+    assert_eq!(open["boundary_edges"], 433);
+    assert!(open["genus"].is_null());
+}
+
+#[test]
+fn eigen_writes_npy_and_a_json_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eig");
+    let o = adf(&[
+        "eigen",
+        &spot(),
+        "-k",
+        "24",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+        "--quiet",
+    ]);
+    let v = stdout_json(&o);
+    assert_eq!(v["k"], 24);
+    assert_eq!(v["vertices"], 2930);
+    assert_eq!(v["backend"], "cpu");
+    assert_eq!(v["eigenvalues"].as_array().unwrap().len(), 24);
+    assert!(v["max_relative_residual"].as_f64().unwrap() <= 1e-8);
+    for key in ["operator", "solve", "total"] {
+        assert!(v["seconds"][key].as_f64().unwrap() >= 0.0, "seconds.{key}");
+    }
+    let (shape, evals) = adf::output::read_npy(&out.join("evals.npy")).unwrap();
+    assert_eq!(shape, vec![24]);
+    assert_eq!(evals[5], v["eigenvalues"][5].as_f64().unwrap());
+    let (shape, evecs) = adf::output::read_npy(&out.join("evecs.npy")).unwrap();
+    assert_eq!(shape, vec![2930, 24]);
+    // Column 0 is the constant eigenvector: C order means stride 24 between its entries.
+    let c0: Vec<f64> = (0..2930).map(|i| evecs[i * 24]).collect();
+    let spread = c0.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - c0.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(
+        spread < 1e-6 * c0[0].abs(),
+        "φ₀ is not constant: spread {spread}"
+    );
+}
+
+#[test]
+fn field_writes_npy_and_ply_and_reports_each_t() {
+    let dir = tempfile::tempdir().unwrap();
+    let npy = dir.path().join("adf.npy");
+    let v = stdout_json(&adf(&[
+        "field",
+        &spot(),
+        "-t",
+        "1",
+        "-t",
+        "0.25",
+        "--out",
+        npy.to_str().unwrap(),
+        "--json",
+    ]));
+    let fields = v["fields"].as_array().unwrap();
+    assert_eq!(fields.len(), 2);
+    assert!(
+        fields[1]["eigenpairs_used"].as_u64().unwrap()
+            > fields[0]["eigenpairs_used"].as_u64().unwrap()
+    );
+    assert!(!fields[0]["feature_points"].as_array().unwrap().is_empty());
+    let (shape, data) = adf::output::read_npy(&npy).unwrap();
+    assert_eq!(shape, vec![2930, 2]);
+    let mean0 = (0..2930).map(|i| data[2 * i]).sum::<f64>() / 2930.0;
+    assert!((mean0 - fields[0]["mean"].as_f64().unwrap()).abs() < 1e-12);
+    let ply = dir.path().join("adf.ply");
+    let o = adf(&[
+        "field",
+        &spot(),
+        "-t",
+        "0.5",
+        "--out",
+        ply.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success());
+    let back = adf::mesh::load(&ply).unwrap();
+    assert_eq!(back.num_vertices(), 2930);
+    let bytes = std::fs::read(&ply).unwrap();
+    assert!(String::from_utf8_lossy(&bytes[..400]).contains("property float adf_t0.5"));
+}
+
+fn expect_error(args: &[&str], code: i32, needles: &[&str]) {
+    let o = adf(args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(code), "exit code for {args:?}: {err}");
+    assert_eq!(err.lines().count(), 1, "one-line error expected: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "'{n}' missing from: {err}");
+    }
+}
+
+#[test]
+fn bad_input_exits_non_zero_with_a_one_line_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let put = |name: &str, text: &[u8]| {
+        let p = d.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let missing = d.join("nope.obj");
+    expect_error(
+        &["info", missing.to_str().unwrap()],
+        3,
+        &["nope.obj", "cannot read"],
+    );
+    let bad_index = put("bad.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n");
+    expect_error(
+        &["eigen", &bad_index, "-k", "2"],
+        3,
+        &["bad.obj", "vertex 9"],
+    );
+    let nan = put("nan.off", b"OFF\n3 1 0\n0 0 0\nnan 0 0\n0 1 0\n3 0 1 2\n");
+    expect_error(&["field", &nan, "-t", "1"], 3, &["nan.off", "non-finite"]);
+    let empty = put("empty.ply", b"");
+    expect_error(&["info", &empty], 3, &["empty.ply", "not a PLY file"]);
+    let empty_obj = put("empty.obj", b"# nothing\n");
+    expect_error(&["info", &empty_obj], 3, &["empty.obj", "no vertices"]);
+    expect_error(
+        &["eigen", &spot(), "-k", "5000"],
+        4,
+        &["only 2930 vertices"],
+    );
+    expect_error(&["field", &spot(), "-t", "-1"], 4, &["-t must be positive"]);
+    let cow = common::shared_mesh("flawed/cow.obj");
+    expect_error(
+        &["eigen", cow.to_str().unwrap(), "-k", "10"],
+        3,
+        &["cow.obj", "not a manifold"],
+    );
+    // An output path equal to the input is refused, and the input is untouched.
+    let copy = put("copy.obj", &std::fs::read(spot()).unwrap());
+    let before = std::fs::read(&copy).unwrap();
+    expect_error(
+        &["field", &copy, "-t", "1", "--out", &copy],
+        4,
+        &["refusing to overwrite"],
+    );
+    assert_eq!(std::fs::read(&copy).unwrap(), before);
+    let wrong_ext = d.join("out.txt");
+    expect_error(
+        &[
+            "field",
+            &spot(),
+            "-t",
+            "1",
+            "--out",
+            wrong_ext.to_str().unwrap(),
+        ],
+        4,
+        &[".npy or .ply"],
+    );
+}
+
+#[test]
+fn demo_runs_the_pipeline_on_the_shipped_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let v = stdout_json(&adf(&[
+        "demo",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+        "--quiet",
+    ]));
+    for f in v["outputs"].as_array().unwrap() {
+        let p = out.join(f.as_str().unwrap());
+        assert!(Path::new(&p).is_file(), "missing {}", p.display());
+    }
+    assert_eq!(v["field"]["fields"].as_array().unwrap().len(), 3);
+}
