@@ -1,1 +1,242 @@
-fn main() {}
+//! `cargo bench --bench eigen [-- [--no-scipy] [--threads-1] [FILTER…]]`
+//!
+//! Times `adf eigen` (the CPU backend) on a 163,842-vertex icosphere (k = 100, 300) and the
+//! 435k-vertex dragon (k = 100), each in its own process so peak memory is per case, and —
+//! when scipy is installed — the paper's method (ARPACK shift-invert, scipy `eigsh`,
+//! `sigma=-1e-8`, one thread) on the same discretisation, side by side, with ratios and the
+//! largest eigenvalue disagreement. Prints one table and the machine it ran on.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+struct Case {
+    name: &'static str,
+    mesh: PathBuf,
+    k: usize,
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap().trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let mem = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            s.lines().next().map(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .unwrap_or("0")
+                    .parse::<f64>()
+                    .unwrap_or(0.0)
+            })
+        })
+        .unwrap_or(0.0);
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    format!("{cpu}, {cores} cores, {:.0} GiB", mem / 1048576.0)
+}
+
+fn run_adf(case: &Case, threads: usize) -> Option<Value> {
+    let o = Command::new(env!("CARGO_BIN_EXE_adf"))
+        .args([
+            "eigen",
+            case.mesh.to_str().unwrap(),
+            "-k",
+            &case.k.to_string(),
+            "--json",
+            "--quiet",
+        ])
+        .args(["--threads", &threads.to_string()])
+        .output()
+        .ok()?;
+    if !o.status.success() {
+        eprintln!(
+            "{}: adf failed: {}",
+            case.name,
+            String::from_utf8_lossy(&o.stderr)
+        );
+        return None;
+    }
+    serde_json::from_slice(&o.stdout).ok()
+}
+
+fn run_scipy(case: &Case) -> Option<Value> {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/scipy_anchor.py");
+    let o = Command::new("python3")
+        .arg(script)
+        .arg(&case.mesh)
+        .arg(case.k.to_string())
+        .env("OMP_NUM_THREADS", "1")
+        .env("OPENBLAS_NUM_THREADS", "1")
+        .env("MKL_NUM_THREADS", "1")
+        .output()
+        .ok()?;
+    if !o.status.success() {
+        eprintln!(
+            "{}: scipy failed: {}",
+            case.name,
+            String::from_utf8_lossy(&o.stderr)
+        );
+        return None;
+    }
+    serde_json::from_slice(&o.stdout).ok()
+}
+
+fn scipy_available() -> bool {
+    Command::new("python3")
+        .args(["-c", "import scipy, numpy"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+fn gib(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(0.0) / (1u64 << 30) as f64
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    let no_scipy = args.iter().any(|a| a == "--no-scipy");
+    let single = args.iter().any(|a| a == "--threads-1");
+    let filters: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
+
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench-meshes");
+    std::fs::create_dir_all(&dir).unwrap();
+    let sphere = dir.join("icosphere7.obj");
+    if !sphere.exists() {
+        adf::output::write_obj(&sphere, &adf::mesh::icosphere(7)).unwrap();
+    }
+    let dragon =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/large/dragon_435k.obj");
+    let cases = [
+        Case {
+            name: "sphere163k",
+            mesh: sphere.clone(),
+            k: 100,
+        },
+        Case {
+            name: "sphere163k",
+            mesh: sphere,
+            k: 300,
+        },
+        Case {
+            name: "dragon435k",
+            mesh: dragon,
+            k: 100,
+        },
+    ];
+    let scipy = !no_scipy && scipy_available();
+    println!("machine: {}", machine());
+    println!(
+        "adf: CPU backend (shift-invert block Lanczos, faer Cholesky); threads: {}",
+        if single { "1" } else { "all" }
+    );
+    println!(
+        "anchor: {}",
+        if scipy {
+            "scipy eigsh shift-invert (sigma=-1e-8, SuperLU), 1 thread"
+        } else {
+            "not run (scipy not installed or --no-scipy)"
+        }
+    );
+    println!();
+    println!(
+        "{:<12} {:>4} | {:>8} {:>8} {:>8} {:>9} | {:>8} {:>8} {:>9} | {:>7} {:>7} {:>9}",
+        "mesh",
+        "k",
+        "adf s",
+        "solve s",
+        "GiB",
+        "residual",
+        "scipy s",
+        "GiB",
+        "residual",
+        "speedup",
+        "mem x",
+        "max dλ/λ"
+    );
+    for case in &cases {
+        if !filters.is_empty() && !filters.iter().any(|f| case.name.contains(f.as_str())) {
+            continue;
+        }
+        if !case.mesh.exists() {
+            println!(
+                "{:<12} {:>4} | mesh {} not found",
+                case.name,
+                case.k,
+                case.mesh.display()
+            );
+            continue;
+        }
+        let Some(ours) = run_adf(case, if single { 1 } else { 0 }) else {
+            continue;
+        };
+        let total = ours["seconds"]["total"].as_f64().unwrap();
+        let solve = ours["seconds"]["solve"].as_f64().unwrap();
+        let mut line = format!(
+            "{:<12} {:>4} | {:>8.2} {:>8.2} {:>8.2} {:>9.1e} |",
+            case.name,
+            case.k,
+            total,
+            solve,
+            gib(&ours["peak_rss_bytes"]),
+            ours["max_relative_residual"].as_f64().unwrap()
+        );
+        if let Some(anchor) = scipy.then(|| run_scipy(case)).flatten() {
+            let st = anchor["seconds_total"].as_f64().unwrap();
+            let ev_a: Vec<f64> = anchor["eigenvalues"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let ev_o: Vec<f64> = ours["eigenvalues"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let l1 = ev_o[1];
+            let dl = ev_a
+                .iter()
+                .zip(&ev_o)
+                .map(|(a, b)| (a - b).abs() / a.abs().max(l1))
+                .fold(0.0, f64::max);
+            line += &format!(
+                " {:>8.2} {:>8.2} {:>9.1e} | {:>6.1}x {:>6.2}x {:>9.1e}",
+                st,
+                gib(&anchor["peak_rss_bytes"]),
+                anchor["max_relative_residual"].as_f64().unwrap(),
+                st / total,
+                gib(&ours["peak_rss_bytes"]) / gib(&anchor["peak_rss_bytes"]),
+                dl
+            );
+        } else {
+            line += "        -        -         - |       -       -         -";
+        }
+        println!("{line}");
+        let s = &ours["solver"];
+        println!(
+            "{:<17} | factor {:.2} s, apply {:.2} s, orthogonalise {:.2} s, Rayleigh-Ritz {:.2} s, residuals {:.2} s; {} operator applications, {} restarts, basis {}",
+            "",
+            s["factor_seconds"].as_f64().unwrap(),
+            s["apply_seconds"].as_f64().unwrap(),
+            s["orthogonalise_seconds"].as_f64().unwrap(),
+            s["rayleigh_ritz_seconds"].as_f64().unwrap(),
+            s["residual_seconds"].as_f64().unwrap(),
+            s["operator_applications"],
+            s["iterations"],
+            s["basis_size"]
+        );
+    }
+}

@@ -69,7 +69,8 @@ fn eigen_writes_npy_and_a_json_summary() {
     }
     let (shape, evals) = adf::output::read_npy(&out.join("evals.npy")).unwrap();
     assert_eq!(shape, vec![24]);
-    assert_eq!(evals[5], v["eigenvalues"][5].as_f64().unwrap());
+    // serde_json's default float parsing may differ from the text by one ulp.
+    assert!((evals[5] - v["eigenvalues"][5].as_f64().unwrap()).abs() <= 1e-14 * evals[5]);
     let (shape, evecs) = adf::output::read_npy(&out.join("evecs.npy")).unwrap();
     assert_eq!(shape, vec![2930, 24]);
     // Column 0 is the constant eigenvector: C order means stride 24 between its entries.

@@ -49,7 +49,7 @@ fn assert_pairs_sound(op: &LaplaceBeltrami, pairs: &Eigenpairs) {
         pairs.values[0]
     );
     // Residuals recomputed here, independently of the solver's own report.
-    let fresh = eigen::relative_residuals(op, &pairs.values, &pairs.vectors);
+    let fresh = eigen::relative_residuals(op, &pairs.values, pairs.vectors.as_ref());
     let worst = fresh.iter().cloned().fold(0.0, f64::max);
     assert!(worst <= 1e-8, "max relative residual {worst:e} > 1e-8");
     let defect = orthonormality_defect(op, pairs);

@@ -47,7 +47,7 @@ pub(crate) fn solve(op: &LaplaceBeltrami, k: usize) -> Result<Eigenpairs> {
     let phi = back(&u);
     let values: Vec<f64> = order[..k].iter().map(|&i| eig.eigenvalues[i]).collect();
     let vectors = Mat::from_fn(n, k, |i, j| phi[(i, j)]);
-    let residuals = relative_residuals(op, &values, &vectors);
+    let residuals = relative_residuals(op, &values, vectors.as_ref());
     Ok(Eigenpairs {
         values,
         vectors,

@@ -11,13 +11,14 @@
 
 mod dense;
 mod lanczos;
+mod ortho;
 
 pub use lanczos::ShiftInvertLanczos;
 
 use crate::error::{Error, Result};
 use crate::operator::LaplaceBeltrami;
 use crate::progress::Progress;
-use faer::Mat;
+use faer::{Mat, MatRef};
 use serde::Serialize;
 
 /// Which implementation computes the eigenpairs.
@@ -179,7 +180,11 @@ pub(crate) fn check_k(op: &LaplaceBeltrami, k: usize) -> Result<()> {
 
 /// `‖Lφ_j − λ_j Mφ_j‖₂ / (max(λ_j, λ₁)·‖Mφ_j‖₂)` for every column, in f64. λ₁ is taken as
 /// the second value (or the first when k = 1); the max keeps λ₀ ≈ 0 from dividing by zero.
-pub fn relative_residuals(op: &LaplaceBeltrami, values: &[f64], vectors: &Mat<f64>) -> Vec<f64> {
+pub fn relative_residuals(
+    op: &LaplaceBeltrami,
+    values: &[f64],
+    vectors: MatRef<'_, f64>,
+) -> Vec<f64> {
     let n = op.n();
     let lambda1 = values
         .get(1)
