@@ -126,15 +126,98 @@ impl<'a> ShiftInvertLanczos<'a> {
     fn apply(&self, x: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
         mass_apply(&self.op.mass, x, out.rb_mut());
         let (symbolic, values) = self.factor.as_ref().unwrap();
-        // One thread: measured faster than two for these triangular solves.
+        let factor = LltRef::<'_, usize, f64>::new(symbolic, values);
+        let solve = |part: MatMut<'_, f64>| {
+            let mut buffer =
+                MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(part.ncols(), Par::Seq));
+            factor.solve_in_place_with_conj(Conj::No, part, Par::Seq, MemStack::new(&mut buffer));
+        };
+        // faer's own parallel solve measured slower; independent column groups on separate
+        // threads share the read-only factor instead.
+        let threads = self.solve_threads().min(out.ncols()).max(1);
+        if threads == 1 {
+            solve(out);
+            return;
+        }
+        let mut parts = Vec::with_capacity(threads);
+        let mut rest = out;
+        for t in 0..threads {
+            let cols = rest.ncols() / (threads - t);
+            let (part, tail) = rest.split_at_col_mut(cols);
+            parts.push(part);
+            rest = tail;
+        }
+        std::thread::scope(|scope| {
+            for part in parts {
+                scope.spawn(|| solve(part));
+            }
+        });
+    }
+
+    /// One step of inverse iteration with iterative refinement of the solves, then
+    /// Rayleigh–Ritz, on the k columns `y`. Needs 2·N·k of extra memory: only used when the
+    /// f64 check fails.
+    fn polish(&self, y: MatRef<'_, f64>) -> Option<(Vec<f64>, Vec<f64>, Mat<f64>)> {
+        let (n, k) = (y.nrows(), y.ncols());
+        let mut r = Mat::<f64>::zeros(n, k);
+        mass_apply(&self.op.mass, y, r.as_mut());
+        let mut x = r.clone();
+        self.solve_in_place(x.as_mut());
+        // r ← My − (L + σM)x, then x ← x + K⁻¹r.
+        let sigma = self.sigma;
+        let kx = super::par_columns(x.as_ref(), |_, xc| {
+            let mut lx = vec![0.0; n];
+            let mut mx = vec![0.0; n];
+            self.op.apply_stiffness(xc, &mut lx);
+            self.op.mass.apply(xc, &mut mx);
+            lx.iter()
+                .zip(&mx)
+                .map(|(l, m)| l + sigma * m)
+                .collect::<Vec<f64>>()
+        });
+        for (j, c) in kx.into_iter().enumerate() {
+            for i in 0..n {
+                r[(i, j)] -= c[i];
+            }
+        }
+        self.solve_in_place(r.as_mut());
+        x += &r;
+        // M-orthonormalise x (its columns are close to y·diag(θ): well conditioned).
+        mass_apply(&self.op.mass, x.as_ref(), r.as_mut());
+        let g = x.transpose() * &r;
+        let (s, u) = sym_eig_desc(g.as_ref());
+        if s.iter().any(|&si| !(si > 0.0)) {
+            return None;
+        }
+        let t = Mat::from_fn(k, k, |i, j| u[(i, j)] / s[j].sqrt());
+        let q = &x * &t;
+        super::stiffness_apply(self.op, q.as_ref(), r.as_mut());
+        let a = q.transpose() * &r;
+        let (_, w) = sym_eig_desc(a.as_ref());
+        // Ascending eigenvalues of A: reverse the descending order.
+        let w = Mat::from_fn(k, k, |i, j| w[(i, k - 1 - j)]);
+        let polished = &q * &w;
+        let values = rayleigh_quotients(self.op, polished.as_ref());
+        let residuals = relative_residuals(self.op, &values, polished.as_ref());
+        Some((values, residuals, polished))
+    }
+
+    /// `x ← K⁻¹x`.
+    fn solve_in_place(&self, x: MatMut<'_, f64>) {
+        let (symbolic, values) = self.factor.as_ref().unwrap();
+        let factor = LltRef::<'_, usize, f64>::new(symbolic, values);
         let mut buffer =
-            MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(out.ncols(), Par::Seq));
-        LltRef::<'_, usize, f64>::new(symbolic, values).solve_in_place_with_conj(
-            Conj::No,
-            out,
-            Par::Seq,
-            MemStack::new(&mut buffer),
-        );
+            MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(x.ncols(), Par::Seq));
+        factor.solve_in_place_with_conj(Conj::No, x, Par::Seq, MemStack::new(&mut buffer));
+    }
+
+    fn solve_threads(&self) -> usize {
+        match self.options.threads {
+            0 => std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1),
+            t => t,
+        }
     }
 }
 
@@ -241,6 +324,7 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
         }
         // Convergence is judged on the Krylov estimate first, then confirmed in f64.
         let mut krylov_tol = 0.1 * self.options.tolerance;
+        let mut failed_checks = 0;
         let mut start = 0; // first column of the block to expand next
         progress.stage("eigen", k as u64);
         for restart in 0..self.options.max_restarts {
@@ -299,10 +383,31 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
             if done {
                 let t = Instant::now();
                 let y = v.as_ref().subcols(0, k);
-                let values = rayleigh_quotients(self.op, y);
-                let residuals = relative_residuals(self.op, &values, y);
+                let mut values = rayleigh_quotients(self.op, y);
+                let mut residuals = relative_residuals(self.op, &values, y);
+                let mut worst = residuals.iter().cloned().fold(0.0, f64::max);
+                if worst > self.options.tolerance {
+                    // Rounding in the factor (about ε·cond(L + σM)) can leave residuals above
+                    // the target on fine, irregular meshes whatever the Krylov estimate says:
+                    // one step of refined inverse iteration with Rayleigh–Ritz removes it. Its
+                    // scratch lies beyond the restart state, which stays intact.
+                    for _ in 0..3 {
+                        let Some((pv, pr, py)) = self.polish(v.as_ref().subcols(0, k)) else {
+                            break;
+                        };
+                        let pw = pr.iter().cloned().fold(0.0, f64::max);
+                        if pw >= worst {
+                            break;
+                        }
+                        v.as_mut().subcols_mut(0, k).copy_from(&py);
+                        (values, residuals, worst) = (pv, pr, pw);
+                        stats.polished = true;
+                        if worst <= self.options.tolerance {
+                            break;
+                        }
+                    }
+                }
                 stats.residual_seconds += t.elapsed().as_secs_f64();
-                let worst = residuals.iter().cloned().fold(0.0, f64::max);
                 if worst <= self.options.tolerance {
                     progress.finish();
                     v.truncate(n, k);
@@ -315,11 +420,22 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                     });
                 }
                 // The Krylov estimate was optimistic: ask it for more and keep iterating.
-                krylov_tol *= 0.01;
-                if krylov_tol < 1e-15 {
+                failed_checks += 1;
+                krylov_tol = (krylov_tol * 0.01).max(1e-14);
+                if failed_checks >= 3 {
+                    let mut order: Vec<usize> = (0..k).collect();
+                    order.sort_by(|&a, &b| residuals[b].total_cmp(&residuals[a]));
+                    let worst_pairs: Vec<String> = order
+                        .iter()
+                        .take(3)
+                        .map(|&i| format!("λ = {:.4e}: {:.1e}", values[i], residuals[i]))
+                        .collect();
                     return Err(Error::Numerical(format!(
-                        "eigensolver stalled at relative residual {worst:.2e} (target {:.1e}); try a looser --tolerance",
-                        self.options.tolerance
+                        "eigensolver stalled at relative residual {worst:.2e} (target {:.1e}; worst pairs {}): \
+                         rounding in L + σM limits the accuracy on this mesh (slivers?); use --tolerance {:.0e} or coarser",
+                        self.options.tolerance,
+                        worst_pairs.join(", "),
+                        (worst * 2.0).max(1e-12),
                     )));
                 }
             }
@@ -402,16 +518,13 @@ pub(crate) fn sorted_pairs(
 /// `λ_j = φ_jᵀLφ_j / φ_jᵀMφ_j` in f64 (L in edge-difference form).
 pub(crate) fn rayleigh_quotients(op: &LaplaceBeltrami, y: MatRef<'_, f64>) -> Vec<f64> {
     let n = op.n();
-    let mut lx = vec![0.0; n];
-    let mut mx = vec![0.0; n];
-    (0..y.ncols())
-        .map(|j| {
-            let x = y.col(j).try_as_col_major().unwrap().as_slice();
-            op.apply_stiffness(x, &mut lx);
-            op.mass.apply(x, &mut mx);
-            let num: f64 = x.iter().zip(&lx).map(|(a, b)| a * b).sum();
-            let den: f64 = x.iter().zip(&mx).map(|(a, b)| a * b).sum();
-            num / den
-        })
-        .collect()
+    super::par_columns(y, |_, x| {
+        let mut lx = vec![0.0; n];
+        let mut mx = vec![0.0; n];
+        op.apply_stiffness(x, &mut lx);
+        op.mass.apply(x, &mut mx);
+        let num: f64 = x.iter().zip(&lx).map(|(a, b)| a * b).sum();
+        let den: f64 = x.iter().zip(&mx).map(|(a, b)| a * b).sum();
+        num / den
+    })
 }

@@ -18,7 +18,8 @@ pub use lanczos::ShiftInvertLanczos;
 use crate::error::{Error, Result};
 use crate::operator::LaplaceBeltrami;
 use crate::progress::Progress;
-use faer::{Mat, MatRef};
+use faer::prelude::*;
+use faer::{Mat, MatMut, MatRef};
 use serde::Serialize;
 
 /// Which implementation computes the eigenpairs.
@@ -94,6 +95,8 @@ pub struct SolveStats {
     pub residual_seconds: f64,
     /// Non-zeros of the Cholesky factor.
     pub factor_nnz: usize,
+    /// Whether a final refined inverse-iteration step was needed to meet the tolerance.
+    pub polished: bool,
 }
 
 /// The lowest k eigenpairs of `L φ = λ M φ`.
@@ -178,6 +181,55 @@ pub(crate) fn check_k(op: &LaplaceBeltrami, k: usize) -> Result<()> {
     Ok(())
 }
 
+/// Runs `f(j, column_j)` for every column, the columns split over the available cores.
+pub(crate) fn par_columns<T: Send>(
+    x: MatRef<'_, f64>,
+    f: impl Fn(usize, &[f64]) -> T + Sync,
+) -> Vec<T> {
+    let k = x.ncols();
+    let threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+        .min(k)
+        .max(1);
+    let per = k.div_ceil(threads.max(1)).max(1);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..k)
+            .step_by(per)
+            .map(|start| {
+                let f = &f;
+                scope.spawn(move || {
+                    (start..(start + per).min(k))
+                        .map(|j| f(j, x.col(j).try_as_col_major().unwrap().as_slice()))
+                        .collect::<Vec<T>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("column worker"))
+            .collect()
+    })
+}
+
+/// `out = L x` for a block of columns (edge-difference form), columns in parallel.
+pub(crate) fn stiffness_apply(op: &LaplaceBeltrami, x: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
+    let n = op.n();
+    let cols = par_columns(x, |_, xc| {
+        let mut y = vec![0.0; n];
+        op.apply_stiffness(xc, &mut y);
+        y
+    });
+    for (j, c) in cols.into_iter().enumerate() {
+        out.rb_mut()
+            .col_mut(j)
+            .try_as_col_major_mut()
+            .unwrap()
+            .as_slice_mut()
+            .copy_from_slice(&c);
+    }
+}
+
 /// `‖Lφ_j − λ_j Mφ_j‖₂ / (max(λ_j, λ₁)·‖Mφ_j‖₂)` for every column, in f64. λ₁ is taken as
 /// the second value (or the first when k = 1); the max keeps λ₀ ≈ 0 from dividing by zero.
 pub fn relative_residuals(
@@ -192,22 +244,19 @@ pub fn relative_residuals(
         .copied()
         .unwrap_or(0.0)
         .abs();
-    let mut lx = vec![0.0; n];
-    let mut mx = vec![0.0; n];
-    (0..values.len())
-        .map(|j| {
-            let x = vectors.col(j).try_as_col_major().unwrap().as_slice();
-            op.apply_stiffness(x, &mut lx);
-            op.mass.apply(x, &mut mx);
-            let mut r2 = 0.0;
-            let mut m2 = 0.0;
-            for i in 0..n {
-                let r = lx[i] - values[j] * mx[i];
-                r2 += r * r;
-                m2 += mx[i] * mx[i];
-            }
-            let scale = values[j].abs().max(lambda1).max(f64::MIN_POSITIVE);
-            r2.sqrt() / (scale * m2.sqrt())
-        })
-        .collect()
+    par_columns(vectors.subcols(0, values.len()), |j, x| {
+        let mut lx = vec![0.0; n];
+        let mut mx = vec![0.0; n];
+        op.apply_stiffness(x, &mut lx);
+        op.mass.apply(x, &mut mx);
+        let mut r2 = 0.0;
+        let mut m2 = 0.0;
+        for i in 0..n {
+            let r = lx[i] - values[j] * mx[i];
+            r2 += r * r;
+            m2 += mx[i] * mx[i];
+        }
+        let scale = values[j].abs().max(lambda1).max(f64::MIN_POSITIVE);
+        r2.sqrt() / (scale * m2.sqrt())
+    })
 }
