@@ -125,6 +125,12 @@ impl<'a> ShiftInvertLanczos<'a> {
     /// `out = C x = K⁻¹ M x`.
     fn apply(&self, x: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
         mass_apply(&self.op.mass, x, out.rb_mut());
+        self.solve_in_place(out);
+    }
+
+    /// `x ← K⁻¹x`. faer's own parallel solve measured slower; independent column groups on
+    /// separate threads share the read-only factor instead.
+    fn solve_in_place(&self, out: MatMut<'_, f64>) {
         let (symbolic, values) = self.factor.as_ref().unwrap();
         let factor = LltRef::<'_, usize, f64>::new(symbolic, values);
         let solve = |part: MatMut<'_, f64>| {
@@ -132,8 +138,6 @@ impl<'a> ShiftInvertLanczos<'a> {
                 MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(part.ncols(), Par::Seq));
             factor.solve_in_place_with_conj(Conj::No, part, Par::Seq, MemStack::new(&mut buffer));
         };
-        // faer's own parallel solve measured slower; independent column groups on separate
-        // threads share the read-only factor instead.
         let threads = self.solve_threads().min(out.ncols()).max(1);
         if threads == 1 {
             solve(out);
@@ -155,60 +159,45 @@ impl<'a> ShiftInvertLanczos<'a> {
     }
 
     /// One step of inverse iteration with iterative refinement of the solves, then
-    /// Rayleigh–Ritz, on the k columns `y`. Needs 2·N·k of extra memory: only used when the
-    /// f64 check fails.
-    fn polish(&self, y: MatRef<'_, f64>) -> Option<(Vec<f64>, Vec<f64>, Mat<f64>)> {
-        let (n, k) = (y.nrows(), y.ncols());
-        let mut r = Mat::<f64>::zeros(n, k);
-        mass_apply(&self.op.mass, y, r.as_mut());
-        let mut x = r.clone();
-        self.solve_in_place(x.as_mut());
-        // r ← My − (L + σM)x, then x ← x + K⁻¹r.
+    /// Rayleigh–Ritz, on the first k columns of `v`, in place: columns k..3k are its scratch
+    /// (the basis holds at least 3k columns), so it costs no memory but ends the iteration.
+    fn polish(&self, v: MatMut<'_, f64>, k: usize) -> (Vec<f64>, Vec<f64>) {
+        let (mut y, rest) = v.split_at_col_mut(k);
+        let (mut x, mut r) = rest.subcols_mut(0, 2 * k).split_at_col_mut(k);
         let sigma = self.sigma;
-        let kx = super::par_columns(x.as_ref(), |_, xc| {
-            let mut lx = vec![0.0; n];
-            let mut mx = vec![0.0; n];
-            self.op.apply_stiffness(xc, &mut lx);
-            self.op.mass.apply(xc, &mut mx);
-            lx.iter()
-                .zip(&mx)
-                .map(|(l, m)| l + sigma * m)
-                .collect::<Vec<f64>>()
-        });
-        for (j, c) in kx.into_iter().enumerate() {
-            for i in 0..n {
-                r[(i, j)] -= c[i];
+        let op = self.op;
+        mass_apply(&op.mass, y.rb(), r.rb_mut());
+        x.copy_from(r.rb());
+        self.solve_in_place(x.rb_mut());
+        // r ← My − (L + σM)x, then x ← x + K⁻¹r.
+        super::par_columns_mut(x.rb(), r.rb_mut(), |xc, rc| {
+            let mut lx = vec![0.0; xc.len()];
+            op.apply_stiffness(xc, &mut lx);
+            let mut mx = vec![0.0; xc.len()];
+            op.mass.apply(xc, &mut mx);
+            for i in 0..xc.len() {
+                rc[i] -= lx[i] + sigma * mx[i];
             }
-        }
-        self.solve_in_place(r.as_mut());
-        x += &r;
-        // M-orthonormalise x (its columns are close to y·diag(θ): well conditioned).
-        mass_apply(&self.op.mass, x.as_ref(), r.as_mut());
-        let g = x.transpose() * &r;
+        });
+        self.solve_in_place(r.rb_mut());
+        x += r.rb();
+        // M-orthonormalise x (its columns are close to y·diag(θ): well conditioned), then
+        // Rayleigh–Ritz with L; both transforms are applied in place by row chunks.
+        mass_apply(&op.mass, x.rb(), r.rb_mut());
+        let g = x.rb().transpose() * r.rb();
         let (s, u) = sym_eig_desc(g.as_ref());
-        if s.iter().any(|&si| !(si > 0.0)) {
-            return None;
-        }
-        let t = Mat::from_fn(k, k, |i, j| u[(i, j)] / s[j].sqrt());
-        let q = &x * &t;
-        super::stiffness_apply(self.op, q.as_ref(), r.as_mut());
-        let a = q.transpose() * &r;
+        let t = Mat::from_fn(k, k, |i, j| u[(i, j)] / s[j].max(f64::MIN_POSITIVE).sqrt());
+        restart_in_place(x.rb_mut(), t.as_ref(), k, self.par());
+        super::stiffness_apply(op, x.rb(), r.rb_mut());
+        let a = x.rb().transpose() * r.rb();
         let (_, w) = sym_eig_desc(a.as_ref());
         // Ascending eigenvalues of A: reverse the descending order.
         let w = Mat::from_fn(k, k, |i, j| w[(i, k - 1 - j)]);
-        let polished = &q * &w;
-        let values = rayleigh_quotients(self.op, polished.as_ref());
-        let residuals = relative_residuals(self.op, &values, polished.as_ref());
-        Some((values, residuals, polished))
-    }
-
-    /// `x ← K⁻¹x`.
-    fn solve_in_place(&self, x: MatMut<'_, f64>) {
-        let (symbolic, values) = self.factor.as_ref().unwrap();
-        let factor = LltRef::<'_, usize, f64>::new(symbolic, values);
-        let mut buffer =
-            MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(x.ncols(), Par::Seq));
-        factor.solve_in_place_with_conj(Conj::No, x, Par::Seq, MemStack::new(&mut buffer));
+        restart_in_place(x.rb_mut(), w.as_ref(), k, self.par());
+        y.copy_from(x.rb());
+        let values = rayleigh_quotients(op, y.rb());
+        let residuals = relative_residuals(op, &values, y.rb());
+        (values, residuals)
     }
 
     fn solve_threads(&self) -> usize {
@@ -323,8 +312,7 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
             ortho.extend(none.rb(), first.subcols_mut(0, b), z.as_mut(), &mut rng);
         }
         // Convergence is judged on the Krylov estimate first, then confirmed in f64.
-        let mut krylov_tol = 0.1 * self.options.tolerance;
-        let mut failed_checks = 0;
+        let krylov_tol = 0.1 * self.options.tolerance;
         let mut start = 0; // first column of the block to expand next
         progress.stage("eigen", k as u64);
         for restart in 0..self.options.max_restarts {
@@ -388,24 +376,12 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                 let mut worst = residuals.iter().cloned().fold(0.0, f64::max);
                 if worst > self.options.tolerance {
                     // Rounding in the factor (about ε·cond(L + σM)) can leave residuals above
-                    // the target on fine, irregular meshes whatever the Krylov estimate says:
-                    // one step of refined inverse iteration with Rayleigh–Ritz removes it. Its
-                    // scratch lies beyond the restart state, which stays intact.
-                    for _ in 0..3 {
-                        let Some((pv, pr, py)) = self.polish(v.as_ref().subcols(0, k)) else {
-                            break;
-                        };
-                        let pw = pr.iter().cloned().fold(0.0, f64::max);
-                        if pw >= worst {
-                            break;
-                        }
-                        v.as_mut().subcols_mut(0, k).copy_from(&py);
-                        (values, residuals, worst) = (pv, pr, pw);
-                        stats.polished = true;
-                        if worst <= self.options.tolerance {
-                            break;
-                        }
-                    }
+                    // the target on fine, irregular meshes whatever the Krylov estimate says
+                    // (the 435k dragon: 2e-7): one step of refined inverse iteration with
+                    // Rayleigh–Ritz removes it (dragon: 1.9e-9).
+                    (values, residuals) = self.polish(v.as_mut(), k);
+                    worst = residuals.iter().cloned().fold(0.0, f64::max);
+                    stats.polished = true;
                 }
                 stats.residual_seconds += t.elapsed().as_secs_f64();
                 if worst <= self.options.tolerance {
@@ -419,25 +395,20 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                         stats,
                     });
                 }
-                // The Krylov estimate was optimistic: ask it for more and keep iterating.
-                failed_checks += 1;
-                krylov_tol = (krylov_tol * 0.01).max(1e-14);
-                if failed_checks >= 3 {
-                    let mut order: Vec<usize> = (0..k).collect();
-                    order.sort_by(|&a, &b| residuals[b].total_cmp(&residuals[a]));
-                    let worst_pairs: Vec<String> = order
-                        .iter()
-                        .take(3)
-                        .map(|&i| format!("λ = {:.4e}: {:.1e}", values[i], residuals[i]))
-                        .collect();
-                    return Err(Error::Numerical(format!(
-                        "eigensolver stalled at relative residual {worst:.2e} (target {:.1e}; worst pairs {}): \
-                         rounding in L + σM limits the accuracy on this mesh (slivers?); use --tolerance {:.0e} or coarser",
-                        self.options.tolerance,
-                        worst_pairs.join(", "),
-                        (worst * 2.0).max(1e-12),
-                    )));
-                }
+                let mut order: Vec<usize> = (0..k).collect();
+                order.sort_by(|&a, &b| residuals[b].total_cmp(&residuals[a]));
+                let worst_pairs: Vec<String> = order
+                    .iter()
+                    .take(3)
+                    .map(|&i| format!("λ = {:.4e}: {:.1e}", values[i], residuals[i]))
+                    .collect();
+                return Err(Error::Numerical(format!(
+                    "eigensolver reached relative residual {worst:.2e}, not the target {:.1e} (worst pairs {}): \
+                     rounding in L + σM limits the accuracy on this mesh (slivers?); use --tolerance {:.0e}",
+                    self.options.tolerance,
+                    worst_pairs.join(", "),
+                    (worst * 2.0).max(1e-12),
+                )));
             }
         }
         Err(Error::Numerical(format!(

@@ -212,22 +212,50 @@ pub(crate) fn par_columns<T: Send>(
     })
 }
 
-/// `out = L x` for a block of columns (edge-difference form), columns in parallel.
-pub(crate) fn stiffness_apply(op: &LaplaceBeltrami, x: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
-    let n = op.n();
-    let cols = par_columns(x, |_, xc| {
-        let mut y = vec![0.0; n];
-        op.apply_stiffness(xc, &mut y);
-        y
-    });
-    for (j, c) in cols.into_iter().enumerate() {
-        out.rb_mut()
-            .col_mut(j)
-            .try_as_col_major_mut()
-            .unwrap()
-            .as_slice_mut()
-            .copy_from_slice(&c);
+/// `f(x_j, out_j)` for every column pair, split over the available cores.
+pub(crate) fn par_columns_mut(
+    x: MatRef<'_, f64>,
+    out: MatMut<'_, f64>,
+    f: impl Fn(&[f64], &mut [f64]) + Sync,
+) {
+    let k = x.ncols();
+    let threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+        .min(k)
+        .max(1);
+    let mut parts = Vec::with_capacity(threads);
+    let (mut rest, mut start) = (out, 0);
+    for t in 0..threads {
+        let cols = (k - start) / (threads - t);
+        let (part, tail) = rest.split_at_col_mut(cols);
+        parts.push((start, part));
+        rest = tail;
+        start += cols;
     }
+    std::thread::scope(|scope| {
+        for (start, mut part) in parts {
+            let f = &f;
+            scope.spawn(move || {
+                for j in 0..part.ncols() {
+                    let xc = x.col(start + j).try_as_col_major().unwrap().as_slice();
+                    f(
+                        xc,
+                        part.rb_mut()
+                            .col_mut(j)
+                            .try_as_col_major_mut()
+                            .unwrap()
+                            .as_slice_mut(),
+                    );
+                }
+            });
+        }
+    });
+}
+
+/// `out = L x` for a block of columns (edge-difference form), columns in parallel.
+pub(crate) fn stiffness_apply(op: &LaplaceBeltrami, x: MatRef<'_, f64>, out: MatMut<'_, f64>) {
+    par_columns_mut(x, out, |xc, yc| op.apply_stiffness(xc, yc));
 }
 
 /// `‖Lφ_j − λ_j Mφ_j‖₂ / (max(λ_j, λ₁)·‖Mφ_j‖₂)` for every column, in f64. λ₁ is taken as
