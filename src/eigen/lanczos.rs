@@ -317,6 +317,8 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
         progress.stage("eigen", k as u64);
         for restart in 0..self.options.max_restarts {
             stats.iterations = restart + 1;
+            let mut since_check = 0;
+            let mut early: Option<Ritz> = None;
             while start + b <= m {
                 let t = Instant::now();
                 let (done, mut rest) = v.as_mut().split_at_col_mut(start + b);
@@ -336,26 +338,49 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                     .copy_from(&r);
                 stats.orthogonalise_seconds += t.elapsed().as_secs_f64();
                 start += b;
+                since_check += 1;
+                // A Rayleigh–Ritz check every few blocks once the basis could hold the answer:
+                // it costs one small eigenproblem and saves the rest of the cycle.
+                if start < m && start >= 2 * k && since_check >= 4 {
+                    since_check = 0;
+                    let t = Instant::now();
+                    let ritz = Ritz::new(h.as_ref(), start, b, k, krylov_tol);
+                    stats.rayleigh_ritz_seconds += t.elapsed().as_secs_f64();
+                    if ritz.converged >= k {
+                        early = Some(ritz);
+                        break;
+                    }
+                }
             }
             let t = Instant::now();
-            let (theta, s) = sym_eig_desc(h.as_ref().submatrix(0, 0, m, m));
-            let r_last = h.as_ref().submatrix(m, m - b, b, b).to_owned();
-            let s_last = s.as_ref().submatrix(m - b, 0, b, m).to_owned();
-            let coupling = &r_last * &s_last; // b×m: residual block coefficients of each Ritz pair
-            let estimate =
-                |i: usize| coupling.col(i).norm_l2() / theta[i].abs().max(f64::MIN_POSITIVE);
-            let converged = (0..k).take_while(|&i| estimate(i) <= krylov_tol).count();
-            progress.set(converged as u64, format!("restart {restart}, basis {m}"));
+            let m_used = start;
+            let Ritz {
+                theta,
+                vectors: s,
+                coupling,
+                converged,
+            } = match early {
+                Some(r) => r,
+                None => Ritz::new(h.as_ref(), m_used, b, k, krylov_tol),
+            };
+            progress.set(
+                converged as u64,
+                format!("restart {restart}, basis {m_used}"),
+            );
             stats.rayleigh_ritz_seconds += t.elapsed().as_secs_f64();
             // Thick restart: keep the best Ritz vectors and the residual block. Once k have
             // converged, keep just (about) k: they are then the answer, in the basis' own first
             // columns (no second N×k matrix), and if the f64 check disagrees with the Krylov
             // estimate the iteration simply goes on from this restart.
             let done = converged >= k;
-            let kept = if done { m - ((m - k) / b) * b } else { keep };
+            let kept = if done {
+                m_used - ((m_used - k) / b) * b
+            } else {
+                keep
+            };
             let t = Instant::now();
-            restart_in_place(v.as_mut(), s.as_ref().subcols(0, kept), m, ortho.par);
-            let residual_block = v.as_ref().subcols(m, b).to_owned();
+            restart_in_place(v.as_mut(), s.as_ref().subcols(0, kept), m_used, ortho.par);
+            let residual_block = v.as_ref().subcols(m_used, b).to_owned();
             v.as_mut().subcols_mut(kept, b).copy_from(&residual_block);
             h.fill(0.0);
             for i in 0..kept {
@@ -415,6 +440,33 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
             "eigensolver did not converge in {} restarts",
             self.options.max_restarts
         )))
+    }
+}
+
+/// Ritz values and vectors of the leading `m×m` projected matrix, with each pair's coupling
+/// to the residual block and how many of the first k pass the Krylov estimate.
+struct Ritz {
+    theta: Vec<f64>,
+    vectors: Mat<f64>,
+    /// b×m: residual block coefficients of each Ritz pair.
+    coupling: Mat<f64>,
+    converged: usize,
+}
+
+impl Ritz {
+    fn new(h: MatRef<'_, f64>, m: usize, b: usize, k: usize, tol: f64) -> Self {
+        let (theta, s) = sym_eig_desc(h.submatrix(0, 0, m, m));
+        let r_last = h.submatrix(m, m - b, b, b).to_owned();
+        let s_last = s.as_ref().submatrix(m - b, 0, b, m).to_owned();
+        let coupling = &r_last * &s_last;
+        let estimate = |i: usize| coupling.col(i).norm_l2() / theta[i].abs().max(f64::MIN_POSITIVE);
+        let converged = (0..k.min(m)).take_while(|&i| estimate(i) <= tol).count();
+        Ritz {
+            theta,
+            vectors: s,
+            coupling,
+            converged,
+        }
     }
 }
 
