@@ -143,16 +143,9 @@ impl<'a> ShiftInvertLanczos<'a> {
             solve(out);
             return;
         }
-        let mut parts = Vec::with_capacity(threads);
-        let mut rest = out;
-        for t in 0..threads {
-            let cols = rest.ncols() / (threads - t);
-            let (part, tail) = rest.split_at_col_mut(cols);
-            parts.push(part);
-            rest = tail;
-        }
+        let parts = super::split_columns(out, threads);
         std::thread::scope(|scope| {
-            for part in parts {
+            for (_, part) in parts {
                 scope.spawn(|| solve(part));
             }
         });
@@ -202,9 +195,7 @@ impl<'a> ShiftInvertLanczos<'a> {
 
     fn solve_threads(&self) -> usize {
         match self.options.threads {
-            0 => std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1),
+            0 => super::available_cores(),
             t => t,
         }
     }

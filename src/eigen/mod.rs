@@ -181,18 +181,36 @@ pub(crate) fn check_k(op: &LaplaceBeltrami, k: usize) -> Result<()> {
     Ok(())
 }
 
+/// The cores available to this process: the default thread count (`--threads 0`).
+pub(crate) fn available_cores() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
+
+/// Splits the columns of `m` into `parts` contiguous groups of near-equal size, each with
+/// the index of its first column.
+pub(crate) fn split_columns(m: MatMut<'_, f64>, parts: usize) -> Vec<(usize, MatMut<'_, f64>)> {
+    let (k, parts) = (m.ncols(), parts.max(1));
+    let mut out = Vec::with_capacity(parts);
+    let (mut rest, mut start) = (m, 0);
+    for t in 0..parts {
+        let cols = (k - start) / (parts - t);
+        let (part, tail) = rest.split_at_col_mut(cols);
+        out.push((start, part));
+        rest = tail;
+        start += cols;
+    }
+    out
+}
+
 /// Runs `f(j, column_j)` for every column, the columns split over the available cores.
 pub(crate) fn par_columns<T: Send>(
     x: MatRef<'_, f64>,
     f: impl Fn(usize, &[f64]) -> T + Sync,
 ) -> Vec<T> {
     let k = x.ncols();
-    let threads = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-        .min(k)
-        .max(1);
-    let per = k.div_ceil(threads.max(1)).max(1);
+    let per = k.div_ceil(available_cores().min(k).max(1)).max(1);
     std::thread::scope(|scope| {
         let handles: Vec<_> = (0..k)
             .step_by(per)
@@ -218,21 +236,7 @@ pub(crate) fn par_columns_mut(
     out: MatMut<'_, f64>,
     f: impl Fn(&[f64], &mut [f64]) + Sync,
 ) {
-    let k = x.ncols();
-    let threads = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-        .min(k)
-        .max(1);
-    let mut parts = Vec::with_capacity(threads);
-    let (mut rest, mut start) = (out, 0);
-    for t in 0..threads {
-        let cols = (k - start) / (threads - t);
-        let (part, tail) = rest.split_at_col_mut(cols);
-        parts.push((start, part));
-        rest = tail;
-        start += cols;
-    }
+    let parts = split_columns(out, available_cores().min(x.ncols()));
     std::thread::scope(|scope| {
         for (start, mut part) in parts {
             let f = &f;

@@ -31,9 +31,7 @@ fn chunk_rows(j: usize) -> usize {
 impl<'m> BlockOrtho<'m> {
     pub fn new(mass: &'m Mass, threads: usize) -> Self {
         let threads = if threads == 0 {
-            std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1)
+            super::available_cores()
         } else {
             threads
         };
