@@ -297,6 +297,7 @@ fn eigen_json(p: &Prepared, pairs: &Eigenpairs, solve_seconds: f64, total: f64) 
         "k": pairs.len(),
         "backend": pairs.stats.backend,
         "mass": p.op.mass.kind(),
+        "skipped_degenerate_faces": p.op.skipped_degenerate_faces,
         "eigenvalues": pairs.values,
         "max_relative_residual": pairs.max_residual(),
         "seconds": { "operator": p.operator_seconds, "solve": solve_seconds, "total": total },
@@ -430,6 +431,7 @@ fn compute_fields(
         "max_relative_residual": pairs.max_residual(),
         "backend": pairs.stats.backend,
         "delta": delta,
+        "skipped_degenerate_faces": p.op.skipped_degenerate_faces,
         "fields": per_t,
         "seconds": { "operator": p.operator_seconds, "solve": solve_seconds },
     });

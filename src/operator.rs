@@ -112,16 +112,6 @@ impl Mass {
         }
     }
 
-    /// The lumped (row-sum) diagonal; for the lumped mass, the mass itself.
-    pub fn diagonal(&self) -> Vec<f64> {
-        match self {
-            Mass::Lumped(d) => d.clone(),
-            Mass::Fem(m) => (0..m.n)
-                .map(|i| m.vals[m.row_ptr[i]..m.row_ptr[i + 1]].iter().sum())
-                .collect(),
-        }
-    }
-
     /// Which kind this is.
     pub fn kind(&self) -> MassKind {
         match self {

@@ -68,10 +68,10 @@ impl<'a> ShiftInvertLanczos<'a> {
                 let j = l.cols[p] as usize;
                 if j <= i {
                     let mut v = l.vals[p];
-                    if let Mass::Fem(m) = &op.mass {
-                        v += sigma * m.get(i, j);
-                    } else if i == j {
-                        v += sigma * op.mass.diagonal_entry(i);
+                    match &op.mass {
+                        Mass::Fem(m) => v += sigma * m.get(i, j),
+                        Mass::Lumped(d) if i == j => v += sigma * d[i],
+                        Mass::Lumped(_) => {}
                     }
                     triplets.push(Triplet::new(i, j, v));
                 }
@@ -197,15 +197,6 @@ impl<'a> ShiftInvertLanczos<'a> {
         match self.options.threads {
             0 => super::available_cores(),
             t => t,
-        }
-    }
-}
-
-impl Mass {
-    fn diagonal_entry(&self, i: usize) -> f64 {
-        match self {
-            Mass::Lumped(d) => d[i],
-            Mass::Fem(m) => m.get(i, i),
         }
     }
 }
