@@ -350,7 +350,7 @@ fn eigen_command(
             .values
             .iter()
             .take(12)
-            .map(|v| format!("{v:.6}"))
+            .map(|v| format!("{v:.5e}"))
             .collect();
         println!(
             "  λ = [{}{}]",
