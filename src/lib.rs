@@ -24,6 +24,7 @@
 //! assert_eq!(adf.values.len(), sphere.num_vertices());
 //! ```
 
+#![deny(missing_docs)]
 // `!(x > 0.0)` is used on purpose: it is also true for NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 

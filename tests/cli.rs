@@ -185,6 +185,14 @@ fn bad_input_exits_non_zero_with_a_one_line_message() {
         &["refusing to overwrite"],
     );
     assert_eq!(std::fs::read(&copy).unwrap(), before);
+    // A mesh too coarse for the requested scale says what is possible.
+    let tiny = d.join("tiny.obj");
+    adf::output::write_obj(&tiny, &adf::mesh::icosphere(1)).unwrap();
+    expect_error(
+        &["field", tiny.to_str().unwrap(), "-t", "0.001"],
+        4,
+        &["only 42 vertices", "larger t"],
+    );
     let wrong_ext = d.join("out.txt");
     expect_error(
         &[
