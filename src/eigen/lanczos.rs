@@ -33,10 +33,13 @@ pub struct ShiftInvertLanczos<'a> {
     factor_nnz: usize,
 }
 
-/// Meshes this small (or requests this close to N) go to a dense solver: a Krylov basis
+/// Meshes up to this size go to a dense solver (no factorisation is made for them).
+const DENSE_MAX_VERTICES: usize = 400;
+
+/// Meshes this small, or requests this close to N, go to a dense solver: a Krylov basis
 /// would be a large fraction of the space anyway.
 fn use_dense(n: usize, basis: usize) -> bool {
-    n <= 400 || 2 * basis > n
+    n <= DENSE_MAX_VERTICES || 2 * basis > n
 }
 
 impl<'a> ShiftInvertLanczos<'a> {
@@ -56,7 +59,7 @@ impl<'a> ShiftInvertLanczos<'a> {
             factor_seconds: 0.0,
             factor_nnz: 0,
         };
-        if n <= 400 {
+        if n <= DENSE_MAX_VERTICES {
             return Ok(this);
         }
         progress.stage("factorise", 1);
