@@ -6,6 +6,17 @@
 //! A cut that would fall inside a cluster of near-equal eigenvalues (relative spread below
 //! `cluster_rtol`) is moved past the cluster, since its members are an arbitrary basis of one
 //! eigenspace and only the whole cluster is invariant.
+//!
+//! ```
+//! use adf::field::{self, AdfOptions};
+//! use adf::operator::{LaplaceBeltrami, MassKind};
+//! let op = LaplaceBeltrami::new(&adf::mesh::icosphere(3), MassKind::Lumped).unwrap();
+//! let options = AdfOptions::default();
+//! let pairs = field::solve_for_adf(&op, 0.5, &options, adf::eigen::Backend::Cpu,
+//!     &Default::default(), &adf::progress::Progress::hidden()).unwrap();
+//! let adf = field::adf(&pairs, 0.5, &options).unwrap();
+//! assert_eq!(adf.pairs_used, 15); // l = 1, 2, 3 on the sphere
+//! ```
 
 use crate::eigen::{self, Backend, EigenOptions, Eigenpairs};
 use crate::error::{Error, Result};

@@ -5,6 +5,17 @@
 //! boundaries get natural (Neumann) conditions. `M` is the barycentric lumped mass (a third
 //! of each incident triangle's area per vertex) or the consistent P1 FEM mass. The
 //! generalised problem `L φ = λ M φ` then has, on the unit sphere, eigenvalues → l(l+1).
+//!
+//! ```
+//! use adf::operator::{LaplaceBeltrami, MassKind};
+//! let sphere = adf::mesh::icosphere(3);
+//! let op = LaplaceBeltrami::new(&sphere, MassKind::Lumped).unwrap();
+//! // L annihilates constants; M sums to the area (≈ 4π).
+//! let (ones, mut y) = (vec![1.0; op.n()], vec![0.0; op.n()]);
+//! op.apply_stiffness(&ones, &mut y);
+//! assert!(y.iter().all(|v| v.abs() < 1e-12));
+//! assert!((op.area - 4.0 * std::f64::consts::PI).abs() < 0.1);
+//! ```
 
 use crate::error::{Error, Result};
 use crate::mesh::{TriMesh, cross, dot, norm, sub};

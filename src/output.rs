@@ -3,6 +3,16 @@
 //! Every file is written to a temporary sibling and renamed into place, so an interrupted
 //! run never leaves a truncated file and a previous output stays intact until the new one
 //! is complete.
+//!
+//! ```
+//! let dir = std::env::temp_dir().join(format!("adf-doc-{}", std::process::id()));
+//! std::fs::create_dir_all(&dir).unwrap();
+//! let path = dir.join("a.npy");
+//! adf::output::write_npy(&path, &[2, 3], |i| i as f64).unwrap();
+//! let (shape, data) = adf::output::read_npy(&path).unwrap();
+//! assert_eq!((shape, data[5]), (vec![2, 3], 5.0));
+//! std::fs::remove_dir_all(&dir).unwrap();
+//! ```
 
 use crate::error::{Error, Result};
 use crate::mesh::TriMesh;

@@ -8,6 +8,16 @@
 //! Backends:
 //! - [`Backend::Cpu`]: shift-invert block Lanczos with thick restarts on a sparse Cholesky
 //!   factor of `L + σM` (faer, fill-reducing ordering) — the fastest CPU path.
+//!
+//! ```
+//! use adf::eigen::{self, Backend};
+//! use adf::operator::{LaplaceBeltrami, MassKind};
+//! let op = LaplaceBeltrami::new(&adf::mesh::icosphere(4), MassKind::Lumped).unwrap();
+//! let pairs = eigen::solve(&op, 9, Backend::Cpu, &Default::default(), &adf::progress::Progress::hidden()).unwrap();
+//! // l = 0, 1, 2 on the unit sphere: 0, 2 (×3), 6 (×5).
+//! assert!((pairs.values[3] - 2.0).abs() < 0.01 && (pairs.values[8] - 6.0).abs() < 0.02);
+//! assert!(pairs.max_residual() <= 1e-8);
+//! ```
 
 mod dense;
 mod lanczos;

@@ -4,6 +4,13 @@
 //! ones) and every face, polygons fan-triangulated. [`TriMesh::report`] measures what it is
 //! (manifoldness, boundary, components, genus, degenerate faces), and
 //! [`TriMesh::check_analysable`] turns that report into a clear error for the spectral stages.
+//!
+//! ```
+//! let torus = adf::mesh::torus(1.0, 0.3, 32, 16);
+//! let report = torus.report();
+//! assert_eq!((report.euler, report.genus), (0, Some(1)));
+//! assert!(torus.check_analysable().is_ok());
+//! ```
 
 mod generate;
 mod read;
