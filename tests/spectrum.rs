@@ -240,6 +240,17 @@ fn torus_and_fem_mass_give_positive_spectra_and_tiny_meshes_use_the_dense_path()
     let (op, pairs) = solve(&mesh::icosphere(1), MassKind::Fem, 20);
     assert!(pairs.stats.method.contains("dense"));
     assert_pairs_sound(&op, &pairs);
+    // The dense path against the independent nalgebra reference, both masses.
+    for mass in [MassKind::Lumped, MassKind::Fem] {
+        let (op, pairs) = solve(&mesh::torus(1.0, 0.35, 20, 10), mass, 100);
+        assert!(pairs.stats.method.contains("dense"));
+        assert_pairs_sound(&op, &pairs);
+        let reference = dense_reference(&op);
+        for (i, (&v, &r)) in pairs.values.iter().zip(&reference).enumerate() {
+            let err = (v - r).abs() / r.max(reference[1]);
+            assert!(err < 1e-9, "dense {mass:?}: λ_{i} = {v} vs {r}");
+        }
+    }
     // Asking for more pairs than vertices is a clear error.
     let op = LaplaceBeltrami::new(&mesh::icosphere(1), MassKind::Lumped).unwrap();
     let err = eigen::solve(

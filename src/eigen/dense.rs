@@ -1,53 +1,52 @@
-//! Dense generalised eigen-solve for tiny meshes (N ≤ a few hundred), with nalgebra.
+//! Dense generalised eigen-solve for small meshes (or k close to N), with faer.
 
 use super::{Eigenpairs, SolveStats, relative_residuals};
 use crate::error::{Error, Result};
 use crate::operator::{LaplaceBeltrami, Mass};
-use faer::Mat;
-use nalgebra::DMatrix;
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::{Mat, Par, Side};
 
 /// All eigenpairs of `L φ = λ M φ` by reduction to a standard symmetric problem, the first k
 /// returned. O(N³): only for small N.
 pub(crate) fn solve(op: &LaplaceBeltrami, k: usize) -> Result<Eigenpairs> {
     let n = op.n();
-    let l = DMatrix::from_fn(n, n, |i, j| op.stiffness.get(i, j));
-    type BackTransform = Box<dyn Fn(&DMatrix<f64>) -> DMatrix<f64>>;
-    let (b, back): (DMatrix<f64>, BackTransform) = match &op.mass {
+    let l = Mat::from_fn(n, n, |i, j| op.stiffness.get(i, j));
+    let vectors_of = |b: Mat<f64>| -> Result<Mat<f64>> {
+        let b = Mat::from_fn(n, n, |i, j| 0.5 * (b[(i, j)] + b[(j, i)]));
+        let eig = b
+            .self_adjoint_eigen(Side::Lower)
+            .map_err(|e| Error::Numerical(format!("dense eigen-solve failed: {e:?}")))?;
+        // faer returns ascending eigenvalues.
+        Ok(eig.U().subcols(0, k).to_owned())
+    };
+    let vectors = match &op.mass {
         Mass::Lumped(d) => {
             let s: Vec<f64> = d.iter().map(|x| 1.0 / x.sqrt()).collect();
-            let b = DMatrix::from_fn(n, n, |i, j| s[i] * l[(i, j)] * s[j]);
-            (
-                b,
-                Box::new(move |u: &DMatrix<f64>| {
-                    DMatrix::from_fn(n, u.ncols(), |i, j| s[i] * u[(i, j)])
-                }),
-            )
+            let u = vectors_of(Mat::from_fn(n, n, |i, j| s[i] * l[(i, j)] * s[j]))?;
+            Mat::from_fn(n, k, |i, j| s[i] * u[(i, j)])
         }
         Mass::Fem(m) => {
-            let md = DMatrix::from_fn(n, n, |i, j| m.get(i, j));
-            let c = nalgebra::Cholesky::new(md).ok_or_else(|| {
+            let md = Mat::from_fn(n, n, |i, j| m.get(i, j));
+            let c = md.llt(Side::Lower).map_err(|_| {
                 Error::Numerical("the FEM mass matrix is not positive definite".into())
             })?;
-            let lo = c.l();
-            // B = C⁻¹ L C⁻ᵀ, using L = Lᵀ.
-            let x = lo.solve_lower_triangular(&l).unwrap();
-            let b = lo.solve_lower_triangular(&x.transpose()).unwrap();
-            let lt = lo.transpose();
-            (
-                b,
-                Box::new(move |u: &DMatrix<f64>| lt.solve_upper_triangular(u).unwrap()),
-            )
+            let lo = c.L();
+            // B = C⁻¹ L C⁻ᵀ (L symmetric), eigenvectors φ = C⁻ᵀ u.
+            let mut x = l.clone();
+            solve_lower_triangular_in_place(lo, x.as_mut(), Par::Seq);
+            let mut b = x.transpose().to_owned();
+            solve_lower_triangular_in_place(lo, b.as_mut(), Par::Seq);
+            let mut u = vectors_of(b)?;
+            solve_upper_triangular_in_place(lo.transpose(), u.as_mut(), Par::Seq);
+            u
         }
     };
-    let b = (&b + b.transpose()) * 0.5;
-    let eig = nalgebra::SymmetricEigen::new(b);
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &c| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[c]));
-    let u = DMatrix::from_fn(n, k, |i, j| eig.eigenvectors[(i, order[j])]);
-    let phi = back(&u);
-    let values: Vec<f64> = order[..k].iter().map(|&i| eig.eigenvalues[i]).collect();
-    let vectors = Mat::from_fn(n, k, |i, j| phi[(i, j)]);
+    // Rayleigh quotients in f64 (L in edge-difference form), as for the iterative path.
+    let values = super::lanczos::rayleigh_quotients(op, vectors.as_ref());
     let residuals = relative_residuals(op, &values, vectors.as_ref());
+    let (values, vectors, residuals) = super::lanczos::sorted_pairs(values, vectors, residuals);
     Ok(Eigenpairs {
         values,
         vectors,
