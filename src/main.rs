@@ -55,7 +55,7 @@ enum Command {
         #[arg(short, required = true, allow_negative_numbers = true)]
         t: Vec<f64>,
         /// Smallest eigenpair weight exp(−tλ_i/λ₁) summed.
-        #[arg(long, default_value_t = 0.01)]
+        #[arg(long, default_value_t = AdfOptions::default().delta)]
         delta: f64,
         /// Output: FILE.npy (N or N×T, f64) or FILE.ply (mesh with one property per t).
         #[arg(long)]
@@ -124,17 +124,32 @@ struct SolverArgs {
     #[arg(long, value_enum, default_value = "lumped")]
     mass: MassArg,
     /// Target relative residual ‖Lφ − λMφ‖ / (max(λ,λ₁)‖Mφ‖).
-    #[arg(long, default_value_t = 1e-8)]
+    #[arg(long, default_value_t = EigenOptions::default().tolerance)]
     tolerance: f64,
     /// Krylov block size.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = EigenOptions::default().block_size)]
     block_size: usize,
     /// Seed of the random start block.
-    #[arg(long, default_value_t = 0x05ee_dadf)]
+    #[arg(long, default_value_t = EigenOptions::default().seed)]
     seed: u64,
     /// Threads for dense products (0 = all cores).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = EigenOptions::default().threads)]
     threads: usize,
+}
+
+impl Default for SolverArgs {
+    /// The library's defaults, so that the CLI flags and `demo` never drift from them.
+    fn default() -> Self {
+        let o = EigenOptions::default();
+        SolverArgs {
+            backend: BackendArg::Cpu,
+            mass: MassArg::Lumped,
+            tolerance: o.tolerance,
+            block_size: o.block_size,
+            seed: o.seed,
+            threads: o.threads,
+        }
+    }
 }
 
 impl SolverArgs {
@@ -541,17 +556,10 @@ fn demo(out: &Path, common: &Common) -> Result<()> {
     output::write_atomic(&mesh_path, |w| std::io::Write::write_all(w, DEMO_MESH))?;
     let p = prepare(&mesh_path, MassKind::Lumped)?;
     let report = p.mesh.report();
-    let solver = SolverArgs {
-        backend: BackendArg::Cpu,
-        mass: MassArg::Lumped,
-        tolerance: 1e-8,
-        block_size: 16,
-        seed: 0x05ee_dadf,
-        threads: 0,
-    };
+    let solver = SolverArgs::default();
     let ts = [2.0, 0.5, 1.0 / 32.0];
     let progress = Progress::terminal(common.quiet);
-    let r = compute_fields(&p, &ts, 0.01, &solver, &progress)?;
+    let r = compute_fields(&p, &ts, AdfOptions::default().delta, &solver, &progress)?;
     progress.finish();
     let k = r.pairs.len();
     let n = p.mesh.num_vertices();

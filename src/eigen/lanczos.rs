@@ -30,7 +30,6 @@ pub struct ShiftInvertLanczos<'a> {
     sigma: f64,
     factor: Option<(SymbolicCholesky<usize>, Vec<f64>)>,
     factor_seconds: f64,
-    factor_nnz: usize,
 }
 
 /// Meshes up to this size go to a dense solver (no factorisation is made for them).
@@ -57,7 +56,6 @@ impl<'a> ShiftInvertLanczos<'a> {
             sigma,
             factor: None,
             factor_seconds: 0.0,
-            factor_nnz: 0,
         };
         if n <= DENSE_MAX_VERTICES {
             return Ok(this);
@@ -112,17 +110,13 @@ impl<'a> ShiftInvertLanczos<'a> {
             )
             .map_err(|e| numerical(format!("{e:?}")))?;
         this.factor_seconds = t0.elapsed().as_secs_f64();
-        this.factor_nnz = values.len();
         let factor = (symbolic, values);
         this.factor = Some(factor);
         Ok(this)
     }
 
     fn par(&self) -> Par {
-        match self.options.threads {
-            1 => Par::Seq,
-            t => Par::rayon(t),
-        }
+        super::parallelism(self.options.threads)
     }
 
     /// `out = C x = K⁻¹ M x`.
@@ -280,7 +274,7 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
             shift: self.sigma,
             basis_size: m,
             factor_seconds: self.factor_seconds,
-            factor_nnz: self.factor_nnz,
+            factor_nnz: self.factor.as_ref().map_or(0, |(_, values)| values.len()),
             ..Default::default()
         };
         let mut rng = SplitMix64(self.options.seed);

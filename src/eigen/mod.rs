@@ -191,6 +191,15 @@ pub(crate) fn check_k(op: &LaplaceBeltrami, k: usize) -> Result<()> {
     Ok(())
 }
 
+/// faer's parallelism for a thread count (0: all cores).
+pub(crate) fn parallelism(threads: usize) -> faer::Par {
+    match threads {
+        1 => faer::Par::Seq,
+        0 => faer::Par::rayon(available_cores()),
+        t => faer::Par::rayon(t),
+    }
+}
+
 /// The cores available to this process: the default thread count (`--threads 0`).
 pub(crate) fn available_cores() -> usize {
     std::thread::available_parallelism()

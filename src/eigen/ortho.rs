@@ -30,19 +30,14 @@ fn chunk_rows(j: usize) -> usize {
 
 impl<'m> BlockOrtho<'m> {
     pub fn new(mass: &'m Mass, threads: usize) -> Self {
-        let threads = if threads == 0 {
-            super::available_cores()
-        } else {
-            threads
-        };
         BlockOrtho {
             mass,
-            threads,
-            par: if threads == 1 {
-                Par::Seq
+            threads: if threads == 0 {
+                super::available_cores()
             } else {
-                Par::rayon(threads)
+                threads
             },
+            par: super::parallelism(threads),
         }
     }
 
@@ -76,16 +71,11 @@ impl<'m> BlockOrtho<'m> {
             return (c, g);
         };
         let threads = self.threads.min(n.div_ceil(4096)).max(1);
-        let mut pieces = Vec::with_capacity(threads);
-        let mut rest = w;
-        let mut start = 0;
-        for t in 0..threads {
-            let len = (n - start) / (threads - t);
-            let (piece, tail) = rest.split_at_row_mut(len);
-            pieces.push((start, piece));
-            rest = tail;
-            start += len;
-        }
+        // Row pieces: the column split of the transpose.
+        let pieces: Vec<_> = super::split_columns(w.transpose_mut(), threads)
+            .into_iter()
+            .map(|(start, piece)| (start, piece.transpose_mut()))
+            .collect();
         let partial: Vec<(Mat<f64>, Mat<f64>)> = std::thread::scope(|scope| {
             let handles: Vec<_> = pieces
                 .into_iter()
