@@ -44,21 +44,25 @@ fn machine() -> String {
 }
 
 fn run_adf(case: &Case, threads: usize) -> Option<Value> {
-    let o = Command::new(env!("CARGO_BIN_EXE_adf"))
-        .args([
-            "eigen",
-            case.mesh.to_str().unwrap(),
-            "-k",
-            &case.k.to_string(),
-            "--json",
-            "--quiet",
-        ])
-        .args(["--threads", &threads.to_string()])
-        .output()
-        .ok()?;
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_adf"));
+    cmd.args([
+        "eigen",
+        case.mesh.to_str().unwrap(),
+        "-k",
+        &case.k.to_string(),
+        "--json",
+        "--quiet",
+    ])
+    .args(["--threads", &threads.to_string()]);
+    json_output(cmd, case, "adf")
+}
+
+/// Runs a command that prints one JSON document; failures are reported and give `None`.
+fn json_output(mut cmd: Command, case: &Case, what: &str) -> Option<Value> {
+    let o = cmd.output().ok()?;
     if !o.status.success() {
         eprintln!(
-            "{}: adf failed: {}",
+            "{}: {what} failed: {}",
             case.name,
             String::from_utf8_lossy(&o.stderr)
         );
@@ -69,24 +73,14 @@ fn run_adf(case: &Case, threads: usize) -> Option<Value> {
 
 fn run_scipy(case: &Case) -> Option<Value> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/scipy_anchor.py");
-    let o = Command::new("python3")
-        .arg(script)
+    let mut cmd = Command::new("python3");
+    cmd.arg(script)
         .arg(&case.mesh)
         .arg(case.k.to_string())
         .env("OMP_NUM_THREADS", "1")
         .env("OPENBLAS_NUM_THREADS", "1")
-        .env("MKL_NUM_THREADS", "1")
-        .output()
-        .ok()?;
-    if !o.status.success() {
-        eprintln!(
-            "{}: scipy failed: {}",
-            case.name,
-            String::from_utf8_lossy(&o.stderr)
-        );
-        return None;
-    }
-    serde_json::from_slice(&o.stdout).ok()
+        .env("MKL_NUM_THREADS", "1");
+    json_output(cmd, case, "scipy")
 }
 
 fn scipy_available() -> bool {
