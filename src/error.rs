@@ -38,6 +38,9 @@ pub enum Error {
     /// A numerical failure (factorisation, non-convergence).
     #[error("{0}")]
     Numerical(String),
+    /// The GPU (or its driver) is missing, too small, or failed mid-run.
+    #[error("GPU: {0}")]
+    Device(String),
     /// An output could not be written.
     #[error("{path}: cannot write: {source}")]
     Write {
@@ -71,11 +74,13 @@ impl Error {
     }
 
     /// Process exit code the CLI uses for this error: 3 for bad input (the file or the mesh),
-    /// 4 for requests that cannot be met, 1 for everything else. (2 is clap's usage error.)
+    /// 4 for requests that cannot be met, 5 for GPU trouble (no adapter, out of memory, device
+    /// lost: `--backend cpu` is the way out), 1 for everything else. (2 is clap's usage error.)
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Io { .. } | Error::Parse { .. } | Error::InvalidMesh { .. } => 3,
             Error::InvalidRequest(_) => 4,
+            Error::Device(_) => 5,
             Error::Numerical(_) | Error::Write { .. } => 1,
         }
     }

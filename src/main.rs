@@ -105,8 +105,12 @@ struct Common {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum BackendArg {
-    /// Shift-invert block Lanczos on a sparse Cholesky factor (f64).
+    /// Shift-invert block Lanczos on a sparse Cholesky factor (f64): the fastest CPU path.
     Cpu,
+    /// Chebyshev-filtered subspace iteration, WGSL kernels on a GPU via wgpu (f32).
+    Gpu,
+    /// The GPU's algorithm with the CPU twins of its kernels (like-for-like comparison).
+    CpuIterative,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -135,6 +139,10 @@ struct SolverArgs {
     /// Threads for dense products (0 = all cores).
     #[arg(long, default_value_t = EigenOptions::default().threads)]
     threads: usize,
+    /// GPU adapter: the first whose name contains this (default: ADF_ADAPTER, else the
+    /// high-performance adapter).
+    #[arg(long)]
+    adapter: Option<String>,
 }
 
 impl Default for SolverArgs {
@@ -148,6 +156,7 @@ impl Default for SolverArgs {
             block_size: o.block_size,
             seed: o.seed,
             threads: o.threads,
+            adapter: o.adapter,
         }
     }
 }
@@ -156,6 +165,8 @@ impl SolverArgs {
     fn backend(&self) -> Backend {
         match self.backend {
             BackendArg::Cpu => Backend::Cpu,
+            BackendArg::Gpu => Backend::Gpu,
+            BackendArg::CpuIterative => Backend::CpuIterative,
         }
     }
     fn mass(&self) -> MassKind {
@@ -176,6 +187,7 @@ impl SolverArgs {
             block_size: self.block_size.max(1),
             seed: self.seed,
             threads: self.threads,
+            adapter: self.adapter.clone(),
             ..Default::default()
         })
     }

@@ -33,7 +33,7 @@ pub struct ShiftInvertLanczos<'a> {
 }
 
 /// Meshes up to this size go to a dense solver (no factorisation is made for them).
-const DENSE_MAX_VERTICES: usize = 400;
+pub(crate) const DENSE_MAX_VERTICES: usize = 400;
 
 /// Meshes this small, or requests this close to N, go to a dense solver: a Krylov basis
 /// would be a large fraction of the space anyway.

@@ -8,6 +8,15 @@
 //! Backends:
 //! - [`Backend::Cpu`]: shift-invert block Lanczos with thick restarts on a sparse Cholesky
 //!   factor of `L + σM` (faer, fill-reducing ordering) — the fastest CPU path.
+//! - [`Backend::Gpu`]: Chebyshev-filtered subspace iteration with its block kernels in WGSL
+//!   on wgpu (f32), the Rayleigh–Ritz step on the CPU in f64, and a mixed-precision
+//!   refinement that takes f32 vectors to residuals of about 1e-5–1e-6.
+//! - [`Backend::CpuIterative`]: the same iteration with the CPU twins of the kernels — the
+//!   like-for-like comparison for the GPU.
+//!
+//! Which to choose: `cpu` for anything that fits in memory and needs residuals below 1e-5
+//! (it reaches 1e-8 and more); `gpu` where a GPU is at hand and its f32 accuracy (residual
+//! ≈ 1e-5, eigenvalues to ≈ 1e-7 relative) is enough — the ADF and everything after it are.
 //!
 //! ```
 //! use adf::eigen::{self, Backend};
@@ -19,10 +28,14 @@
 //! assert!(pairs.max_residual() <= 1e-8);
 //! ```
 
+pub mod block;
+mod chfsi;
 mod dense;
 mod lanczos;
 mod ortho;
 
+pub use block::AdapterInfo;
+pub use chfsi::{FilteredSubspace, ITERATIVE_TOLERANCE_FLOOR, spectral_upper_bound};
 pub use lanczos::ShiftInvertLanczos;
 
 use crate::error::{Error, Result};
@@ -39,6 +52,10 @@ pub enum Backend {
     /// Shift-invert block Lanczos on a sparse Cholesky factorisation (CPU, f64).
     #[default]
     Cpu,
+    /// Chebyshev-filtered subspace iteration, block kernels in WGSL on wgpu (f32).
+    Gpu,
+    /// The GPU's algorithm with the CPU twins of its kernels.
+    CpuIterative,
 }
 
 impl Backend {
@@ -46,6 +63,8 @@ impl Backend {
     pub fn name(self) -> &'static str {
         match self {
             Backend::Cpu => "cpu",
+            Backend::Gpu => "gpu",
+            Backend::CpuIterative => "cpu-iterative",
         }
     }
 }
@@ -64,6 +83,9 @@ pub struct EigenOptions {
     /// Threads for dense block products (0: all cores). Triangular solves run on one thread,
     /// which measured faster here.
     pub threads: usize,
+    /// GPU adapter to use: the first whose name contains this (else `ADF_ADAPTER`, else the
+    /// default high-performance adapter).
+    pub adapter: Option<String>,
 }
 
 impl Default for EigenOptions {
@@ -74,6 +96,7 @@ impl Default for EigenOptions {
             seed: 0x05ee_dadf,
             max_restarts: 200,
             threads: 0,
+            adapter: None,
         }
     }
 }
@@ -107,6 +130,34 @@ pub struct SolveStats {
     pub factor_nnz: usize,
     /// Whether a final refined inverse-iteration step was needed to meet the tolerance.
     pub polished: bool,
+    /// Details of the iterative (gpu / cpu-iterative) backends.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iterative: Option<IterativeStats>,
+}
+
+/// What the iterative backends add to [`SolveStats`].
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct IterativeStats {
+    /// What ran the kernels.
+    pub adapter: AdapterInfo,
+    /// Seconds creating the device and uploading the operator.
+    pub upload_seconds: f64,
+    /// Seconds in the filtered iterations (filters, orthonormalisation, Rayleigh–Ritz).
+    pub iterate_seconds: f64,
+    /// Seconds in the mixed-precision refinement (readback included).
+    pub refine_seconds: f64,
+    /// Seconds copying eigenvectors back to the host.
+    pub readback_seconds: f64,
+    /// Upper bound of the spectrum used by the filters.
+    pub spectral_upper_bound: f64,
+    /// Columns per panel (one storage binding each).
+    pub panel_width: usize,
+    /// Device memory held, bytes.
+    pub device_bytes: u64,
+    /// Residual target actually used (the request, raised to the f32 floor).
+    pub target_residual: f64,
+    /// Polynomial degree of the refinement per panel.
+    pub refine_degrees: Vec<usize>,
 }
 
 /// The lowest k eigenpairs of `L φ = λ M φ`.
@@ -163,6 +214,36 @@ pub fn solver<'a>(
             options.clone(),
             progress,
         )?)),
+        Backend::Gpu => {
+            let tic = std::time::Instant::now();
+            let dop = block::DeviceOperator::new(op)?;
+            let config = block::gpu::GpuConfig {
+                adapter: options.adapter.clone(),
+                ..Default::default()
+            };
+            let dev = block::gpu::GpuDevice::new(&dop, &config)?;
+            let setup = tic.elapsed().as_secs_f64();
+            Ok(Box::new(FilteredSubspace::new(
+                op,
+                dev,
+                options.clone(),
+                backend,
+                setup,
+            )))
+        }
+        Backend::CpuIterative => {
+            let tic = std::time::Instant::now();
+            let dop = block::DeviceOperator::new(op)?;
+            let dev = block::cpu::CpuDevice::new(dop, block::MAX_PANEL, options.threads);
+            let setup = tic.elapsed().as_secs_f64();
+            Ok(Box::new(FilteredSubspace::new(
+                op,
+                dev,
+                options.clone(),
+                backend,
+                setup,
+            )))
+        }
     }
 }
 

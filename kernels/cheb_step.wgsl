@@ -1,0 +1,59 @@
+// One three-term step of a polynomial in B = M⁻¹L on a panel of columns (N×P, row-major):
+//   out[i,c] = α_c ((B y)[i,c] − s_c y[i,c]) + γ_c r[i,c] + β_c out[i,c]
+// with (B y)_i = (1/m_i) Σ_j w_ij (y_i − y_j): the edge-difference form, so constants stay
+// exactly in the null space and f32 rounding stays relative to the (small) differences.
+// Used for Chebyshev filter steps (γ = 0), plain products (α = 1, s = β = γ = 0), residuals
+// (s = θ) and the refinement recurrence (γ ≠ 0).
+// CPU twin: src/eigen/block/cpu.rs `cheb_step`.
+
+struct Params {
+    n: u32,
+    p: u32,
+    count: u32,
+    flags: u32, // bit 0: add γ·r, bit 1: add β·out
+    a0: u32,
+    a1: u32,
+    a2: u32,
+    a3: u32,
+    coef: array<vec4<f32>, 16>, // per column: (α, s, γ, β)
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> row_ptr: array<u32>;
+@group(0) @binding(2) var<storage, read> cols: array<u32>;
+@group(0) @binding(3) var<storage, read> weights: array<f32>;
+@group(0) @binding(4) var<storage, read> inv_mass: array<f32>;
+@group(0) @binding(5) var<storage, read> y: array<f32>;
+@group(0) @binding(6) var<storage, read> r: array<f32>;
+@group(0) @binding(7) var<storage, read_write> out: array<f32>;
+
+@compute @workgroup_size(256)
+fn main(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    // Dispatches wider than 65,535 workgroups fold into y.
+    let t = (wid.y * nwg.x + wid.x) * 256u + lid;
+    if (t >= params.count) {
+        return;
+    }
+    let p = params.p;
+    let i = t / p;
+    let c = t % p;
+    let yi = y[t];
+    var acc = 0.0;
+    let end = row_ptr[i + 1u];
+    for (var e = row_ptr[i]; e < end; e = e + 1u) {
+        acc = acc + weights[e] * (yi - y[cols[e] * p + c]);
+    }
+    let k = params.coef[c];
+    var v = k.x * (acc * inv_mass[i] - k.y * yi);
+    if ((params.flags & 1u) != 0u) {
+        v = v + k.z * r[t];
+    }
+    if ((params.flags & 2u) != 0u) {
+        v = v + k.w * out[t];
+    }
+    out[t] = v;
+}
