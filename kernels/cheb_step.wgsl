@@ -1,21 +1,23 @@
-// One three-term step of a polynomial in B = M⁻¹L on a panel of columns (N×P, row-major):
+// One three-term step of a polynomial in B = M⁻¹L on a panel of columns (N×P, row-major,
+// P a multiple of 4, read as P/4 vec4 per row):
 //   out[i,c] = α_c ((B y)[i,c] − s_c y[i,c]) + γ_c r[i,c] + β_c out[i,c]
 // with (B y)_i = (1/m_i) Σ_j w_ij (y_i − y_j): the edge-difference form, so constants stay
 // exactly in the null space and f32 rounding stays relative to the (small) differences.
 // Used for Chebyshev filter steps (γ = 0), plain products (α = 1, s = β = γ = 0), residuals
-// (s = θ) and the refinement recurrence (γ ≠ 0).
-// CPU twin: src/eigen/block/cpu.rs `cheb_step`.
+// (s = θ) and the refinement recurrence (γ ≠ 0). One invocation per (row, 4 columns).
+// CPU twin: src/eigen/block/cpu.rs `cheb_step_rows`.
 
 struct Params {
     n: u32,
     p: u32,
-    count: u32,
+    count: u32, // rows · P/4
     flags: u32, // bit 0: add γ·r, bit 1: add β·out
     a0: u32,
     a1: u32,
     a2: u32,
     a3: u32,
-    coef: array<vec4<f32>, 16>, // per column: (α, s, γ, β)
+    // coef[q] = α, coef[4 + q] = s, coef[8 + q] = γ, coef[12 + q] = β for columns 4q..4q+3.
+    coef: array<vec4<f32>, 16>,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -23,9 +25,9 @@ struct Params {
 @group(0) @binding(2) var<storage, read> cols: array<u32>;
 @group(0) @binding(3) var<storage, read> weights: array<f32>;
 @group(0) @binding(4) var<storage, read> inv_mass: array<f32>;
-@group(0) @binding(5) var<storage, read> y: array<f32>;
-@group(0) @binding(6) var<storage, read> r: array<f32>;
-@group(0) @binding(7) var<storage, read_write> out: array<f32>;
+@group(0) @binding(5) var<storage, read> y: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> r: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read_write> out: array<vec4<f32>>;
 
 @compute @workgroup_size(256)
 fn main(
@@ -38,22 +40,21 @@ fn main(
     if (t >= params.count) {
         return;
     }
-    let p = params.p;
-    let i = t / p;
-    let c = t % p;
+    let q4 = params.p / 4u;
+    let i = t / q4;
+    let q = t % q4;
     let yi = y[t];
-    var acc = 0.0;
+    var acc = vec4<f32>(0.0);
     let end = row_ptr[i + 1u];
     for (var e = row_ptr[i]; e < end; e = e + 1u) {
-        acc = acc + weights[e] * (yi - y[cols[e] * p + c]);
+        acc = acc + weights[e] * (yi - y[cols[e] * q4 + q]);
     }
-    let k = params.coef[c];
-    var v = k.x * (acc * inv_mass[i] - k.y * yi);
+    var v = params.coef[q] * (acc * inv_mass[i] - params.coef[4u + q] * yi);
     if ((params.flags & 1u) != 0u) {
-        v = v + k.z * r[t];
+        v = v + params.coef[8u + q] * r[t];
     }
     if ((params.flags & 2u) != 0u) {
-        v = v + k.w * out[t];
+        v = v + params.coef[12u + q] * out[t];
     }
     out[t] = v;
 }

@@ -1,8 +1,9 @@
-// Partial Gram products G = Xᵀ D Y of two panels (N×P, row-major), D = diag(mass) when
-// flags bit 0 is set, else I. Workgroup g covers rows [g·R, (g+1)·R) with R = a0 (a multiple
-// of 16) and writes its 16×16 tile of partial sums to partials[g·256 ..]; reduce.wgsl then
-// sums the tiles (a tree: thread sums over R rows, then over workgroups), so no long f32
-// sum runs over all N rows.
+// Partial Gram products G = Xᵀ D Y of two panels (N×P, row-major, P a multiple of 4),
+// D = diag(mass) when flags bit 0 is set, else I. Workgroup g covers rows [g·R, (g+1)·R),
+// R = a0; its 256 invocations are 16 row lanes × 16 sub-tiles of 4×4 (vec4 outer products,
+// no staging barriers); the lanes are summed in workgroup memory and the 16×16 tile of
+// partial sums goes to partials[g·256 ..] (row a·16 + b). reduce.wgsl then sums the tiles
+// over workgroups, so no long f32 sum runs over all N rows.
 // CPU twin: src/eigen/block/cpu.rs `gram`.
 
 struct Params {
@@ -19,12 +20,11 @@ struct Params {
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> mass: array<f32>;
-@group(0) @binding(2) var<storage, read> x: array<f32>;
-@group(0) @binding(3) var<storage, read> y: array<f32>;
+@group(0) @binding(2) var<storage, read> x: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> y: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> partials: array<f32>;
 
-var<workgroup> xs: array<f32, 256>;
-var<workgroup> ys: array<f32, 256>;
+var<workgroup> lanes: array<mat4x4<f32>, 256>;
 
 @compute @workgroup_size(256)
 fn main(
@@ -36,31 +36,40 @@ fn main(
     if (g >= params.count) {
         return;
     }
-    let p = params.p;
-    let a = lid / 16u;
-    let b = lid % 16u;
+    let q4 = params.p / 4u;
+    let lane = lid / 16u;
+    let sub = lid % 16u;
+    let qa = sub / 4u;
+    let qb = sub % 4u;
     let first = g * params.a0;
     let last = min(first + params.a0, params.n);
-    var acc = 0.0;
-    for (var base = first; base < last; base = base + 16u) {
-        // Thread (a, b) stages row base + a, column b of both panels.
-        let row = base + a;
-        var xv = 0.0;
-        var yv = 0.0;
-        if (row < last && b < p) {
-            xv = x[row * p + b];
-            yv = y[row * p + b];
-            if ((params.flags & 1u) != 0u) {
+    var acc = mat4x4<f32>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
+    if (qa < q4 && qb < q4) {
+        let use_mass = (params.flags & 1u) != 0u;
+        for (var row = first + lane; row < last; row = row + 16u) {
+            var xv = x[row * q4 + qa];
+            if (use_mass) {
                 xv = xv * mass[row];
             }
+            let yv = y[row * q4 + qb];
+            // Column j of acc holds x · y_j: acc[j][i] = Σ x_i y_j.
+            acc = acc + mat4x4<f32>(xv * yv.x, xv * yv.y, xv * yv.z, xv * yv.w);
         }
-        xs[lid] = xv;
-        ys[lid] = yv;
-        workgroupBarrier();
-        for (var r = 0u; r < 16u; r = r + 1u) {
-            acc = acc + xs[r * 16u + a] * ys[r * 16u + b];
+    }
+    lanes[lid] = acc;
+    workgroupBarrier();
+    for (var half = 8u; half > 0u; half = half / 2u) {
+        if (lane < half) {
+            lanes[lid] = lanes[lid] + lanes[lid + half * 16u];
         }
         workgroupBarrier();
     }
-    partials[g * 256u + lid] = acc;
+    if (lane == 0u) {
+        let tile = lanes[sub];
+        for (var j = 0u; j < 4u; j = j + 1u) {
+            for (var i = 0u; i < 4u; i = i + 1u) {
+                partials[g * 256u + (4u * qa + i) * 16u + 4u * qb + j] = tile[j][i];
+            }
+        }
+    }
 }

@@ -5,7 +5,9 @@
 use adf::eigen::block::cpu::CpuDevice;
 use adf::eigen::block::gpu::{GpuConfig, GpuDevice, kernel_sources};
 use adf::eigen::block::{BlockDevice, DeviceOperator, StepCoef};
-use adf::error::Error;
+
+mod common;
+use common::gpu_or_skip;
 
 #[test]
 fn every_kernel_parses_and_validates_with_naga() {
@@ -34,22 +36,6 @@ fn every_kernel_parses_and_validates_with_naga() {
             module.entry_points.iter().any(|e| e.name == "main"),
             "{name}.wgsl has a main entry point"
         );
-    }
-}
-
-/// A GPU device, or `None` (printed loudly) when the machine has no adapter at all.
-/// `ADF_REQUIRE_GPU=1` (set by `.ci/run` after installing lavapipe) turns the skip into a failure.
-pub fn gpu_or_skip(op: &DeviceOperator, config: &GpuConfig) -> Option<GpuDevice> {
-    match GpuDevice::new(op, config) {
-        Ok(d) => Some(d),
-        Err(Error::Device(msg)) if msg.contains("no usable GPU adapter") => {
-            if std::env::var("ADF_REQUIRE_GPU").is_ok_and(|v| v == "1") {
-                panic!("ADF_REQUIRE_GPU=1 but {msg}");
-            }
-            eprintln!("\n*** SKIPPED GPU TEST: {msg} ***\n");
-            None
-        }
-        Err(e) => panic!("GPU device: {e}"),
     }
 }
 
@@ -119,6 +105,10 @@ fn compare_all(n: usize, config: GpuConfig, seed: u64) {
         return;
     };
     let p = g.panel_width();
+    if let Some(limit) = config.max_binding_bytes {
+        assert!((n * p * 4) as u64 <= limit, "panel fits the binding window");
+        assert!(p < 16, "the window forces narrower panels");
+    }
     let mut c = CpuDevice::new(op.clone(), p, 0);
     assert_eq!(c.panel_width(), p);
     let ids: Vec<_> = (0..4)
@@ -196,22 +186,23 @@ fn kernels_match_their_cpu_twins() {
 
 #[test]
 fn kernels_match_across_binding_windows_and_folded_dispatches() {
-    // 24 KiB per binding: 5000 rows fit one column only, so every block is split into
-    // one-column panels; 3 workgroups per dimension folds every dispatch into 2-D.
+    // 100 KB per binding: 5000 rows fit 5 columns, so panels are 4 wide (the narrowest) and
+    // a block of 16 columns needs four bindings; 3 workgroups per dimension folds every
+    // dispatch into 2-D.
     compare_all(
         5000,
         GpuConfig {
-            max_binding_bytes: Some(24 * 1024),
+            max_binding_bytes: Some(100_000),
             max_workgroups_per_dim: Some(3),
             ..Default::default()
         },
         2,
     );
-    // Odd panel width (3 columns).
+    // 8-wide panels.
     compare_all(
         2000,
         GpuConfig {
-            max_binding_bytes: Some(3 * 4 * 2000),
+            max_binding_bytes: Some(11 * 4 * 2000),
             ..Default::default()
         },
         3,

@@ -27,6 +27,7 @@ const U32: f64 = 5.960_464_477_539_063e-8;
 const MAX_AMPLIFICATION: f64 = 1e3;
 const MAX_FILTER_DEGREE: usize = 1200;
 const MAX_REFINE_DEGREE: usize = 4000;
+const MAX_REFINE_ROUNDS: usize = 3;
 /// The iterative solver's residual floor: f32 kernels with the refinement reach about this.
 pub const ITERATIVE_TOLERANCE_FLOOR: f64 = 1e-5;
 
@@ -254,6 +255,76 @@ impl<D: BlockDevice> FilteredSubspace<'_, D> {
     }
 }
 
+/// `(θ, r, ρ)` for a host vector x: its Rayleigh quotient, `r = M⁻¹L x − θ x` and the relative
+/// residual `‖Lx − θMx‖ / (max(θ, λ₁)‖Mx‖)`, all in f64 (L in edge-difference form).
+fn host_residual(
+    op: &LaplaceBeltrami,
+    mass: &[f64],
+    x: &[f64],
+    lambda1: f64,
+) -> (f64, Vec<f64>, f64) {
+    let n = x.len();
+    let mut lx = vec![0.0; n];
+    op.apply_stiffness(x, &mut lx);
+    let num: f64 = x.iter().zip(&lx).map(|(a, b)| a * b).sum();
+    let den: f64 = x.iter().zip(mass).map(|(a, m)| a * a * m).sum();
+    let theta = num / den;
+    let (mut r2, mut m2) = (0.0, 0.0);
+    let r: Vec<f64> = (0..n)
+        .map(|i| {
+            let mr = lx[i] - theta * mass[i] * x[i];
+            r2 += mr * mr;
+            m2 += (mass[i] * x[i]) * (mass[i] * x[i]);
+            mr / mass[i]
+        })
+        .collect();
+    let scale = theta.abs().max(lambda1).max(f64::MIN_POSITIVE);
+    (theta, r, r2.sqrt() / (scale * m2.sqrt()))
+}
+
+/// M-orthonormalises host columns `xs` against the columns of `done` (M-orthonormal) and
+/// among themselves in order, in f64 (classical Gram–Schmidt, twice).
+fn orthonormalise_against(done: faer::MatRef<'_, f64>, mass: &[f64], xs: &mut [Vec<f64>]) {
+    let n = mass.len();
+    let cols: Vec<&[f64]> = (0..done.ncols())
+        .map(|j| done.col(j).try_as_col_major().unwrap().as_slice())
+        .collect();
+    let project = |x: &mut Vec<f64>, basis: &[&[f64]]| {
+        for _ in 0..2 {
+            let coef: Vec<f64> = basis
+                .iter()
+                .map(|b| (0..n).map(|i| b[i] * mass[i] * x[i]).sum())
+                .collect();
+            for (b, c) in basis.iter().zip(&coef) {
+                for i in 0..n {
+                    x[i] -= c * b[i];
+                }
+            }
+        }
+    };
+    let per = xs.len().div_ceil(super::available_cores().max(1)).max(1);
+    std::thread::scope(|scope| {
+        for chunk in xs.chunks_mut(per) {
+            let (project, cols) = (&project, &cols);
+            scope.spawn(move || {
+                for x in chunk {
+                    project(x, cols);
+                }
+            });
+        }
+    });
+    for c in 0..xs.len() {
+        let (before, rest) = xs.split_at_mut(c);
+        let basis: Vec<&[f64]> = before.iter().map(|v| v.as_slice()).collect();
+        project(&mut rest[0], &basis);
+        let s = (0..n)
+            .map(|i| rest[0][i] * rest[0][i] * mass[i])
+            .sum::<f64>()
+            .sqrt();
+        rest[0].iter_mut().for_each(|v| *v /= s);
+    }
+}
+
 /// Degree that keeps the amplification of `lref` over [a, b] at `amp`.
 fn degree_for(amp: f64, a: f64, b: f64, lref: f64, max: usize) -> usize {
     let s = ((b + a) / 2.0 - lref) / ((b - a) / 2.0);
@@ -363,13 +434,15 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
             let s = self.gram_matrix(&u[first..], &u[first..], true)?;
             let active = (np - first) * w;
             let mut g = Mat::<f64>::zeros(active, active);
+            // G = Uᵀ M (B U) = Uᵀ L U is symmetric: only panels p ≤ q are formed.
             for (qi, q) in (first..np).enumerate() {
                 self.dev
                     .cheb_step(u[q], None, s1, &vec![[1.0, 0.0, 0.0, 0.0]; w], false);
-                let col = self.gram_matrix(&u[first..], &[s1], false)?;
-                for i in 0..active {
+                let col = self.gram_matrix(&u[first..=q], &[s1], false)?;
+                for i in 0..(qi + 1) * w {
                     for b in 0..w {
                         g[(i, qi * w + b)] = col[(i, b)];
+                        g[(qi * w + b, i)] = col[(i, b)];
                     }
                 }
             }
@@ -438,71 +511,99 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
         }
         a = theta[m - 1];
 
-        // 6. Mixed-precision refinement of the wanted panels, then f64 assembly.
+        // 6. Mixed-precision refinement of the wanted panels: residuals in f64 on the host
+        //    (exact for the stored f32 vector), the correction recurrence on the device,
+        //    corrections summed in f64; up to MAX_REFINE_ROUNDS rounds per panel.
         let tic = Instant::now();
         let lambda1 = theta[1].abs();
         let e = (upper - a) / 2.0;
         let cc = (upper + a) / 2.0;
         let mut x = Mat::<f64>::zeros(n, k);
         let mut refine_degrees = Vec::new();
+        let Mass::Lumped(mass) = &op.mass else {
+            unreachable!()
+        };
         for q in 0..wanted_panels {
-            let cols: Vec<usize> = (0..w).map(|c| q * w + c).collect();
-            let resid: Vec<StepCoef> = cols
-                .iter()
-                .map(|&j| [1.0, theta[j] as f32, 0.0, 0.0])
-                .collect();
-            let r = s1;
-            self.dev.cheb_step(u[q], None, r, &resid, false);
-            let d = cols
-                .iter()
-                .filter(|&&j| j < k)
-                .map(|&j| {
-                    let need = (res[j] / (tol / 4.0)).max(2.0);
-                    degree_for(need, a, upper, theta[j].max(0.0), MAX_REFINE_DEGREE)
-                })
-                .max()
-                .unwrap();
-            refine_degrees.push(d);
-            let sigma1: Vec<f64> = cols.iter().map(|&j| e / (theta[j] - cc)).collect();
-            let mut sigma = sigma1.clone();
-            let (mut ea, mut eb) = (s2, s3);
-            // e₁ = (σ₁/e) r
-            let coef: Vec<StepCoef> = sigma1
-                .iter()
-                .map(|s1| [0.0, 0.0, (s1 / e) as f32, 0.0])
-                .collect();
-            self.dev.cheb_step(r, Some(r), eb, &coef, false);
-            for step in 2..=d {
-                let sn: Vec<f64> = sigma
-                    .iter()
-                    .zip(&sigma1)
-                    .map(|(s, s1)| 1.0 / (2.0 / s1 - s))
-                    .collect();
-                let coef: Vec<StepCoef> = sn
-                    .iter()
-                    .zip(&sigma)
-                    .map(|(sn, s)| {
-                        let al = (2.0 * sn / e) as f32;
-                        [al, cc as f32, al, (-s * sn) as f32]
-                    })
-                    .collect();
-                self.dev.cheb_step(eb, Some(r), ea, &coef, step > 2);
-                std::mem::swap(&mut ea, &mut eb);
-                sigma = sn;
-            }
-            t.applications += (d + 1) * w;
+            let cols: Vec<usize> = (q * w..(q + 1) * w).filter(|&j| j < k).collect();
             let toc = Instant::now();
             let hi = self.dev.download(u[q])?;
-            let lo = self.dev.download(eb)?;
             t.readback += toc.elapsed().as_secs_f64();
-            for (c, &j) in cols.iter().enumerate() {
-                if j >= k {
+            let mut xs: Vec<Vec<f64>> = (0..cols.len())
+                .map(|c| (0..n).map(|i| hi[i * w + c] as f64).collect())
+                .collect();
+            for round in 0..=MAX_REFINE_ROUNDS {
+                // The refinement polynomial is 1 at θ_j but larger below it, so f32-level
+                // traces of lower eigenvectors grow: remove them in f64 (CGS2 against the
+                // finished columns, then in order within the panel).
+                orthonormalise_against(x.as_ref().subcols(0, q * w), mass, &mut xs);
+                let checked = super::par_map(&xs, |xc| host_residual(op, mass, xc, lambda1));
+                if round == MAX_REFINE_ROUNDS || checked.iter().all(|c| c.2 <= tol) {
                     break;
                 }
-                let mut col = x.col_mut(j);
-                for i in 0..n {
-                    col[i] = hi[i * w + c] as f64 + lo[i * w + c] as f64;
+                let th: Vec<f64> = checked.iter().map(|c| c.0).collect();
+                let mut rp = vec![0f32; n * w];
+                for (c, chk) in checked.iter().enumerate() {
+                    for i in 0..n {
+                        rp[i * w + c] = chk.1[i] as f32;
+                    }
                 }
+                let r = s1;
+                self.dev.upload(r, &rp)?;
+                let d = checked
+                    .iter()
+                    .map(|c| {
+                        let need = (c.2 / (tol / 4.0)).max(2.0);
+                        degree_for(need, a, upper, c.0.max(0.0), MAX_REFINE_DEGREE)
+                    })
+                    .max()
+                    .unwrap();
+                refine_degrees.push(d);
+                // Columns past k (guard columns in the last panel) get r = 0, so e = 0.
+                let sigma1: Vec<f64> = (0..w)
+                    .map(|c| e / (th.get(c).copied().unwrap_or(0.0) - cc))
+                    .collect();
+                let mut sigma = sigma1.clone();
+                let (mut ea, mut eb) = (s2, s3);
+                // e₁ = (σ₁/e) r
+                let coef: Vec<StepCoef> = sigma1
+                    .iter()
+                    .map(|s1| [0.0, 0.0, (s1 / e) as f32, 0.0])
+                    .collect();
+                self.dev.cheb_step(r, Some(r), eb, &coef, false);
+                for step in 2..=d {
+                    let sn: Vec<f64> = sigma
+                        .iter()
+                        .zip(&sigma1)
+                        .map(|(s, s1)| 1.0 / (2.0 / s1 - s))
+                        .collect();
+                    let coef: Vec<StepCoef> = sn
+                        .iter()
+                        .zip(&sigma)
+                        .map(|(sn, s)| {
+                            let al = (2.0 * sn / e) as f32;
+                            [al, cc as f32, al, (-s * sn) as f32]
+                        })
+                        .collect();
+                    self.dev.cheb_step(eb, Some(r), ea, &coef, step > 2);
+                    std::mem::swap(&mut ea, &mut eb);
+                    sigma = sn;
+                }
+                t.applications += d * w;
+                let toc = Instant::now();
+                let lo = self.dev.download(eb)?;
+                t.readback += toc.elapsed().as_secs_f64();
+                for (c, xc) in xs.iter_mut().enumerate() {
+                    for i in 0..n {
+                        xc[i] += lo[i * w + c] as f64;
+                    }
+                }
+            }
+            for (c, &j) in cols.iter().enumerate() {
+                x.col_mut(j)
+                    .try_as_col_major_mut()
+                    .unwrap()
+                    .as_slice_mut()
+                    .copy_from_slice(&xs[c]);
             }
             progress.set(
                 k as u64,
@@ -513,9 +614,6 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
 
         // 7. f64: normalise, Rayleigh quotients, sort, residuals.
         let tic = Instant::now();
-        let Mass::Lumped(mass) = &op.mass else {
-            unreachable!()
-        };
         for j in 0..k {
             let mut col = x.col_mut(j);
             let s: f64 = (0..n)

@@ -330,6 +330,25 @@ pub(crate) fn par_columns<T: Send>(
     })
 }
 
+/// `f(item)` for every item of a slice, items split over the available cores, in order.
+pub(crate) fn par_map<I: Sync, T: Send>(items: &[I], f: impl Fn(&I) -> T + Sync) -> Vec<T> {
+    let k = items.len();
+    let per = k.div_ceil(available_cores().min(k).max(1)).max(1);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = items
+            .chunks(per)
+            .map(|chunk| {
+                let f = &f;
+                scope.spawn(move || chunk.iter().map(f).collect::<Vec<T>>())
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("worker"))
+            .collect()
+    })
+}
+
 /// `f(x_j, out_j)` for every column pair, split over the available cores.
 pub(crate) fn par_columns_mut(
     x: MatRef<'_, f64>,

@@ -37,3 +37,34 @@ pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
     }
     sab / (saa * sbb).sqrt()
 }
+
+/// A GPU device, or `None` (printed loudly) when the machine has no adapter at all.
+/// `ADF_REQUIRE_GPU=1` (set by `.ci/run` after installing lavapipe) turns the skip into a failure.
+pub fn gpu_or_skip(
+    op: &adf::eigen::block::DeviceOperator,
+    config: &adf::eigen::block::gpu::GpuConfig,
+) -> Option<adf::eigen::block::gpu::GpuDevice> {
+    use adf::eigen::block::gpu::GpuDevice;
+    use adf::error::Error;
+    match GpuDevice::new(op, config) {
+        Ok(d) => Some(d),
+        Err(Error::Device(msg)) if msg.contains("no usable GPU adapter") => {
+            if std::env::var("ADF_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                panic!("ADF_REQUIRE_GPU=1 but {msg}");
+            }
+            eprintln!("\n*** SKIPPED GPU TEST: {msg} ***\n");
+            None
+        }
+        Err(e) => panic!("GPU device: {e}"),
+    }
+}
+
+/// True when a GPU adapter exists (else prints the loud skip line, or fails under
+/// `ADF_REQUIRE_GPU=1`).
+pub fn gpu_available() -> bool {
+    let op = adf::eigen::block::DeviceOperator::new(
+        &adf::operator::LaplaceBeltrami::new(&adf::mesh::icosphere(1), Default::default()).unwrap(),
+    )
+    .unwrap();
+    gpu_or_skip(&op, &Default::default()).is_some()
+}

@@ -234,15 +234,18 @@ impl GpuDevice {
             .unwrap_or(u64::MAX)
             .min(adapter_binding);
         let n = op.n;
+        // Panels are read as vec4: a multiple of 4 columns.
         let p = ((binding / (4 * n.max(1) as u64)) as usize)
             .min(config.max_panel_width.unwrap_or(MAX_PANEL))
-            .min(MAX_PANEL);
+            .min(MAX_PANEL)
+            / 4
+            * 4;
         if p == 0 {
             return Err(Error::Device(format!(
-                "{} vertices need {} bytes per column but {} allows {binding} per binding; \
-                 use --backend cpu",
+                "{} vertices need {} bytes per 4-column panel but {} allows {binding} per \
+                 binding; use --backend cpu",
                 n,
-                4 * n,
+                16 * n,
                 info.name
             )));
         }
@@ -535,9 +538,9 @@ impl GpuDevice {
         );
     }
 
-    /// Items (rows × panel width) of an element-wise kernel.
+    /// Invocations of a row-wise kernel: one per row and 4 columns.
     fn items(&self) -> u32 {
-        (self.n * self.p) as u32
+        (self.n * self.p / 4) as u32
     }
 }
 
@@ -568,9 +571,10 @@ impl BlockDevice for GpuDevice {
     }
 
     fn fill_random(&mut self, out: PanelId, seed: u32, first_col: u32) {
-        let prm = self.params(self.items(), 0, [seed, first_col, 0, 0]);
+        let count = (self.n * self.p) as u32;
+        let prm = self.params(count, 0, [seed, first_col, 0, 0]);
         let o = self.buf(out).clone();
-        let g = self.items().div_ceil(WG);
+        let g = count.div_ceil(WG);
         self.push(Kernel::FillRandom, prm, &[&o], g);
     }
 
@@ -584,8 +588,11 @@ impl BlockDevice for GpuDevice {
     ) {
         let flags = r.is_some() as u32 | (accumulate as u32) << 1;
         let mut prm = self.params(self.items(), flags, [0; 4]);
+        // Packed as vec4 per quantity: coef[4·k + q][l] is quantity k of column 4q + l.
         for (c, k) in coef.iter().enumerate().take(self.p) {
-            prm.coef[c] = *k;
+            for (which, v) in k.iter().enumerate() {
+                prm.coef[4 * which + c / 4][c % 4] = *v;
+            }
         }
         let yb = self.buf(y).clone();
         let rb = r.map(|r| self.buf(r).clone()).unwrap_or_else(|| yb.clone());

@@ -4,10 +4,11 @@
 //! [`cpu::CpuDevice`] (the CPU twin of every kernel, same layout and arithmetic order of
 //! operations where it matters). The algorithm in `chfsi.rs` is written once against the trait.
 //!
-//! Layout: a block of m columns is split into panels of `P ≤ 16` columns; a panel is N×P f32,
-//! row-major (`[i·P + c]`), so one neighbour lookup of the sparse product reads P contiguous
-//! values, and a panel is one storage binding (P is chosen so that N·P·4 bytes fit the
-//! adapter's `max_storage_buffer_binding_size`, 128 MiB on lavapipe).
+//! Layout: a block of m columns is split into panels of `P ≤ 16` columns (on the GPU a
+//! multiple of 4: kernels read vec4); a panel is N×P f32, row-major (`[i·P + c]`), so one
+//! neighbour lookup of the sparse product reads P contiguous values, and a panel is one
+//! storage binding (P is chosen so that N·P·4 bytes fit the adapter's
+//! `max_storage_buffer_binding_size`, 128 MiB on lavapipe: 16 columns up to 2 M vertices).
 
 pub mod cpu;
 pub mod gpu;
