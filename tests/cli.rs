@@ -225,3 +225,57 @@ fn demo_runs_the_pipeline_on_the_shipped_mesh() {
     }
     assert_eq!(v["field"]["fields"].as_array().unwrap().len(), 3);
 }
+
+#[test]
+fn gpu_backend_from_the_command_line() {
+    // A missing adapter is a clear error pointing at the CPU backend, exit code 5.
+    let o = adf(&[
+        "eigen",
+        &spot(),
+        "-k",
+        "20",
+        "--backend",
+        "gpu",
+        "--adapter",
+        "no-such-adapter-xyz",
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(5));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("no-such-adapter-xyz") && err.contains("--backend cpu"),
+        "{err}"
+    );
+    // With an adapter: the JSON names it and agrees with the CPU backend.
+    if !common::gpu_available() {
+        return;
+    }
+    let g = stdout_json(&adf(&[
+        "eigen",
+        &spot(),
+        "-k",
+        "30",
+        "--backend",
+        "gpu",
+        "--json",
+        "--quiet",
+    ]));
+    let c = stdout_json(&adf(&["eigen", &spot(), "-k", "30", "--json", "--quiet"]));
+    assert_eq!(g["backend"], "gpu");
+    let it = &g["solver"]["iterative"];
+    assert!(
+        it["adapter"]["name"]
+            .as_str()
+            .is_some_and(|s| !s.is_empty())
+    );
+    assert!(it["device_bytes"].as_u64().unwrap() > 0);
+    assert!(g["max_relative_residual"].as_f64().unwrap() <= 1e-4);
+    let (ge, ce) = (
+        g["eigenvalues"].as_array().unwrap(),
+        c["eigenvalues"].as_array().unwrap(),
+    );
+    for (a, b) in ge.iter().zip(ce).skip(1) {
+        let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+        assert!((a - b).abs() <= 1e-5 * b, "{a} vs {b}");
+    }
+}

@@ -123,7 +123,7 @@ fn gpu_matches_cpu_on_the_armadillo() {
     if !gpu_available() {
         return;
     }
-    let mesh = mesh::load(&common::shared_mesh("shapes/armadillo.obj")).unwrap();
+    let mesh = mesh::load(common::shared_mesh("shapes/armadillo.obj")).unwrap();
     check_against_cpu(&mesh, 100);
 }
 

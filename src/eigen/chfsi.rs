@@ -398,11 +398,8 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
             // 1. Filter the active panels.
             let tic = Instant::now();
             let d = degree_for(MAX_AMPLIFICATION, a, upper, lref, MAX_FILTER_DEGREE);
-            for q in first..np {
-                let (mut x, mut s) = (u[q], s1);
-                self.filter(&mut x, &mut s, d, a, upper, lref);
-                u[q] = x;
-                s1 = s;
+            for panel in u.iter_mut().skip(first) {
+                self.filter(panel, &mut s1, d, a, upper, lref);
             }
             t.applications += d * (np - first) * w;
             t.filter += tic.elapsed().as_secs_f64();
@@ -423,7 +420,7 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
             }
             let s = self.gram_matrix(&u[first..], &u[first..], true)?;
             let tm = inverse_sqrt(&s);
-            self.rotate(&u[first..].to_vec(), &v[first..].to_vec(), &tm);
+            self.rotate(&u[first..], &v[first..], &tm);
             for q in first..np {
                 std::mem::swap(&mut u[q], &mut v[q]);
             }
@@ -456,7 +453,7 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
             for j in 0..active {
                 theta[locked + j] = vals[active - 1 - j];
             }
-            self.rotate(&u[first..].to_vec(), &v[first..].to_vec(), &c);
+            self.rotate(&u[first..], &v[first..], &c);
             for q in first..np {
                 std::mem::swap(&mut u[q], &mut v[q]);
             }
@@ -523,10 +520,10 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
         let Mass::Lumped(mass) = &op.mass else {
             unreachable!()
         };
-        for q in 0..wanted_panels {
+        for (q, &panel) in u.iter().enumerate().take(wanted_panels) {
             let cols: Vec<usize> = (q * w..(q + 1) * w).filter(|&j| j < k).collect();
             let toc = Instant::now();
-            let hi = self.dev.download(u[q])?;
+            let hi = self.dev.download(panel)?;
             t.readback += toc.elapsed().as_secs_f64();
             let mut xs: Vec<Vec<f64>> = (0..cols.len())
                 .map(|c| (0..n).map(|i| hi[i * w + c] as f64).collect())
