@@ -216,35 +216,38 @@ pub fn solver<'a>(
         )?)),
         Backend::Gpu => {
             let tic = std::time::Instant::now();
-            let dop = block::DeviceOperator::new(op)?;
             let config = block::gpu::GpuConfig {
                 adapter: options.adapter.clone(),
                 ..Default::default()
             };
-            let dev = block::gpu::GpuDevice::new(&dop, &config)?;
-            let setup = tic.elapsed().as_secs_f64();
-            Ok(Box::new(FilteredSubspace::new(
-                op,
-                dev,
-                options.clone(),
-                backend,
-                setup,
-            )))
+            let dev = block::gpu::GpuDevice::new(&block::DeviceOperator::new(op)?, &config)?;
+            Ok(iterative(op, dev, options, backend, tic))
         }
         Backend::CpuIterative => {
             let tic = std::time::Instant::now();
             let dop = block::DeviceOperator::new(op)?;
             let dev = block::cpu::CpuDevice::new(dop, block::MAX_PANEL, options.threads);
-            let setup = tic.elapsed().as_secs_f64();
-            Ok(Box::new(FilteredSubspace::new(
-                op,
-                dev,
-                options.clone(),
-                backend,
-                setup,
-            )))
+            Ok(iterative(op, dev, options, backend, tic))
         }
     }
+}
+
+/// The filtered subspace iteration on a device; `tic` started before the device was made.
+fn iterative<'a, D: block::BlockDevice + 'a>(
+    op: &'a LaplaceBeltrami,
+    dev: D,
+    options: &EigenOptions,
+    backend: Backend,
+    tic: std::time::Instant,
+) -> Box<dyn EigenSolver + 'a> {
+    let setup = tic.elapsed().as_secs_f64();
+    Box::new(FilteredSubspace::new(
+        op,
+        dev,
+        options.clone(),
+        backend,
+        setup,
+    ))
 }
 
 /// The lowest `k` eigenpairs of `op` with the given backend.
