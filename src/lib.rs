@@ -35,5 +35,6 @@ pub mod mesh;
 pub mod operator;
 pub mod output;
 pub mod progress;
+pub mod reeb;
 
 pub use error::{Error, Result};
