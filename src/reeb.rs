@@ -137,8 +137,8 @@ impl ReebGraph {
             };
             let b = ((t * samples as f64) as usize).min(samples - 1);
             let w = weights[v as usize];
-            for d in 0..3 {
-                sums[b].0[d] += w * positions[v as usize][d];
+            for (s, x) in sums[b].0.iter_mut().zip(positions[v as usize]) {
+                *s += w * x;
             }
             sums[b].1 += w;
         }
