@@ -29,7 +29,7 @@ fn check(mesh: &TriMesh, values: &[f64], what: &str) -> ReebGraph {
     );
     assert_eq!(
         g.loops() as i64,
-        report.genus.expect("closed") as i64,
+        report.genus.expect("closed"),
         "{what}: Reeb graph loops ≠ genus"
     );
     assert!(g.count(CriticalKind::Minimum) >= 1 && g.count(CriticalKind::Maximum) >= 1);
