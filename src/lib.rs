@@ -30,11 +30,13 @@
 
 pub mod eigen;
 pub mod error;
+pub mod evaluate;
 pub mod field;
 pub mod mesh;
 pub mod operator;
 pub mod output;
 pub mod progress;
 pub mod reeb;
+pub mod skeleton;
 
 pub use error::{Error, Result};

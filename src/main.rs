@@ -7,6 +7,7 @@ use adf::mesh::{self, TriMesh};
 use adf::operator::{LaplaceBeltrami, MassKind};
 use adf::output;
 use adf::progress::Progress;
+use adf::skeleton::{self, Analysis, NodeKind, SkeletonOptions};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -65,6 +66,51 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
+    /// Skeleton from the ADF's Reeb graphs at t, t/2, … (paper §5).
+    Skeleton {
+        /// Mesh file (.obj, .off, .ply); a closed manifold.
+        mesh: PathBuf,
+        #[command(flatten)]
+        skel: SkeletonArgs,
+        /// Skeleton JSON (nodes, bones, levels).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Skeleton as OBJ polylines.
+        #[arg(long)]
+        obj: Option<PathBuf>,
+        #[command(flatten)]
+        solver: SolverArgs,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Segmentation from the skeleton (paper §5.5): one label per face.
+    Segment {
+        /// Mesh file (.obj, .off, .ply); a closed manifold.
+        mesh: PathBuf,
+        #[command(flatten)]
+        skel: SkeletonArgs,
+        /// Labels in the Princeton benchmark's .seg format (line i = face i).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The mesh with a per-face segment label and colour (PLY).
+        #[arg(long)]
+        ply: Option<PathBuf>,
+        #[command(flatten)]
+        solver: SolverArgs,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Score a segmentation against reference segmentations (Rand index, Hamming, GCE, LCE).
+    Evaluate {
+        /// Our labels (.seg).
+        #[arg(long)]
+        seg: PathBuf,
+        /// Reference .seg files, or folders of them (averaged).
+        #[arg(long, required = true, num_args = 1..)]
+        truth: Vec<PathBuf>,
+        #[command(flatten)]
+        common: Common,
+    },
     /// Run the whole pipeline on the shipped demo mesh (Keenan Crane's spot).
     Demo {
         /// Output folder.
@@ -84,6 +130,51 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+#[derive(Args, Clone)]
+struct SkeletonArgs {
+    /// Coarsest scale t.
+    #[arg(short, default_value_t = SkeletonOptions::default().t)]
+    t: f64,
+    /// ε = κμ, the joint threshold.
+    #[arg(long, default_value_t = SkeletonOptions::default().kappa)]
+    kappa: f64,
+    /// Levels t, t/2, … (refinement stops early when no improvement joint is left).
+    #[arg(long, conflicts_with = "t_min")]
+    levels: Option<usize>,
+    /// Finest t (sets the levels: t, t/2, … down to ≥ this).
+    #[arg(long)]
+    t_min: Option<f64>,
+}
+
+impl SkeletonArgs {
+    fn options(&self) -> Result<SkeletonOptions> {
+        if !(self.t > 0.0 && self.t.is_finite()) {
+            return Err(Error::InvalidRequest(format!("-t must be positive, got {}", self.t)));
+        }
+        let levels = match (self.levels, self.t_min) {
+            (Some(l), _) => l,
+            (None, Some(tm)) => {
+                if !(tm > 0.0 && tm <= self.t) {
+                    return Err(Error::InvalidRequest(format!(
+                        "--t-min must be in (0, t], got {tm}"
+                    )));
+                }
+                1 + (self.t / tm).log2().floor() as usize
+            }
+            (None, None) => SkeletonOptions::default().levels,
+        };
+        if !(1..=12).contains(&levels) {
+            return Err(Error::InvalidRequest(format!("--levels must be 1..=12, got {levels}")));
+        }
+        Ok(SkeletonOptions {
+            t: self.t,
+            kappa: self.kappa,
+            levels,
+            ..Default::default()
+        })
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -219,6 +310,23 @@ fn run(cli: Cli) -> Result<()> {
             solver,
             common,
         } => field_command(&mesh, &t, delta, out.as_deref(), &solver, &common),
+        Command::Skeleton {
+            mesh,
+            skel,
+            out,
+            obj,
+            solver,
+            common,
+        } => skeleton_command(&mesh, &skel, out.as_deref(), obj.as_deref(), &solver, &common),
+        Command::Segment {
+            mesh,
+            skel,
+            out,
+            ply,
+            solver,
+            common,
+        } => segment_command(&mesh, &skel, out.as_deref(), ply.as_deref(), &solver, &common),
+        Command::Evaluate { seg, truth, common } => evaluate_command(&seg, &truth, &common),
         Command::Demo { out, common } => demo(&out, &common),
         Command::Generate { shape, level, out } => {
             let m = match shape {
@@ -604,6 +712,183 @@ fn demo(out: &Path, common: &Common) -> Result<()> {
         println!(
             "  outputs in {}/: evals.npy evecs.npy adf.npy adf.ply summary.json",
             out.display()
+        );
+    }
+    Ok(())
+}
+
+struct SkeletonRun {
+    p: Prepared,
+    analysis: Analysis,
+    json: Value,
+}
+
+fn run_skeleton(
+    path: &Path,
+    args: &SkeletonArgs,
+    solver: &SolverArgs,
+    common: &Common,
+) -> Result<SkeletonRun> {
+    let start = Instant::now();
+    let options = args.options()?;
+    let p = prepare(path, solver.mass())?;
+    let progress = Progress::terminal(common.quiet);
+    let t_min = *options.level_ts().last().unwrap();
+    let t0 = Instant::now();
+    let pairs = field::solve_for_adf(
+        &p.op,
+        t_min,
+        &AdfOptions::default(),
+        solver.backend(),
+        &solver.options()?,
+        &progress,
+    )?;
+    let solve_seconds = t0.elapsed().as_secs_f64();
+    progress.finish();
+    let t1 = Instant::now();
+    let analysis = skeleton::skeletonize(&p.mesh, &p.op, &pairs, &options, &AdfOptions::default())
+        .map_err(|e| match e {
+            Error::InvalidMesh { message, .. } => Error::InvalidMesh {
+                context: path.display().to_string(),
+                message,
+            },
+            other => other,
+        })?;
+    let s = &analysis.skeleton;
+    let json = json!({
+        "vertices": p.mesh.num_vertices(),
+        "faces": p.mesh.num_faces(),
+        "backend": pairs.stats.backend,
+        "eigenpairs": pairs.len(),
+        "levels": s.levels,
+        "epsilons": s.epsilons,
+        "kappa": options.kappa,
+        "nodes": { "joint": s.count(NodeKind::Joint), "improvement": s.count(NodeKind::Improvement), "tip": s.count(NodeKind::Tip) },
+        "bones": s.bones.len(),
+        "bones_per_level": analysis.bones_per_level,
+        "loops": s.loops(),
+        "segments": analysis.segments,
+        "seconds": { "operator": p.operator_seconds, "eigen": solve_seconds, "skeleton": t1.elapsed().as_secs_f64(), "total": start.elapsed().as_secs_f64() },
+    });
+    Ok(SkeletonRun { p, analysis, json })
+}
+
+fn skeleton_command(
+    path: &Path,
+    args: &SkeletonArgs,
+    out: Option<&Path>,
+    obj: Option<&Path>,
+    solver: &SolverArgs,
+    common: &Common,
+) -> Result<()> {
+    for o in [out, obj].into_iter().flatten() {
+        output::refuse_overwriting_input(o, &[path])?;
+    }
+    let r = run_skeleton(path, args, solver, common)?;
+    if let Some(o) = out {
+        output::write_skeleton_json(o, &r.analysis.skeleton)?;
+    }
+    if let Some(o) = obj {
+        output::write_skeleton_obj(o, &r.analysis.skeleton)?;
+    }
+    if common.json {
+        print_json(&r.json);
+    } else {
+        let s = &r.analysis.skeleton;
+        println!(
+            "{}: {} joints, {} improvement joints, {} tips, {} bones, {} loops (levels t = {:?})",
+            path.display(),
+            s.count(NodeKind::Joint),
+            s.count(NodeKind::Improvement),
+            s.count(NodeKind::Tip),
+            s.bones.len(),
+            s.loops(),
+            s.levels
+        );
+        let _ = &r.p;
+    }
+    Ok(())
+}
+
+fn segment_command(
+    path: &Path,
+    args: &SkeletonArgs,
+    out: Option<&Path>,
+    ply: Option<&Path>,
+    solver: &SolverArgs,
+    common: &Common,
+) -> Result<()> {
+    for o in [out, ply].into_iter().flatten() {
+        output::refuse_overwriting_input(o, &[path])?;
+    }
+    let r = run_skeleton(path, args, solver, common)?;
+    if let Some(o) = out {
+        output::write_seg(o, &r.analysis.face_labels)?;
+    }
+    if let Some(o) = ply {
+        output::write_ply_with_face_labels(o, &r.p.mesh, &r.analysis.face_labels)?;
+    }
+    if common.json {
+        print_json(&r.json);
+    } else {
+        println!(
+            "{}: {} segments over {} faces",
+            path.display(),
+            r.analysis.segments,
+            r.p.mesh.num_faces()
+        );
+    }
+    Ok(())
+}
+
+/// `.seg` files given directly or found in the given folders, sorted.
+fn seg_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(p)
+                .map_err(|e| Error::Io { path: p.clone(), source: e })?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.extension().is_some_and(|x| x == "seg"))
+                .collect();
+            if found.is_empty() {
+                return Err(Error::InvalidRequest(format!("{}: no .seg files in this folder", p.display())));
+            }
+            found.sort();
+            files.extend(found);
+        } else {
+            files.push(p.clone());
+        }
+    }
+    Ok(files)
+}
+
+fn evaluate_command(seg: &Path, truth: &[PathBuf], common: &Common) -> Result<()> {
+    let ours = output::read_seg(seg)?;
+    let mut per = Vec::new();
+    let mut scores = Vec::new();
+    for f in seg_files(truth)? {
+        let reference = output::read_seg(&f)?;
+        let s = adf::evaluate::compare(&ours, &reference).map_err(|e| {
+            Error::InvalidRequest(format!("{} vs {}: {e}", seg.display(), f.display()))
+        })?;
+        per.push(json!({ "truth": f.display().to_string(), "scores": s }));
+        scores.push(s);
+    }
+    let mean = adf::evaluate::Scores::mean(&scores);
+    if common.json {
+        print_json(&json!({ "faces": ours.len(), "references": per.len(), "mean": mean, "each": per }));
+    } else {
+        println!(
+            "{} against {} reference(s): Rand index error {:.4}, Hamming {:.4} (Rm {:.4}, Rf {:.4}), GCE {:.4}, LCE {:.4}",
+            seg.display(),
+            per.len(),
+            mean.rand_index_error,
+            mean.hamming,
+            mean.hamming_rm,
+            mean.hamming_rf,
+            mean.gce,
+            mean.lce
         );
     }
     Ok(())

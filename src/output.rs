@@ -201,3 +201,124 @@ pub fn refuse_overwriting_input(output: &Path, inputs: &[&Path]) -> Result<()> {
     }
     Ok(())
 }
+
+/// A distinct, stable colour per segment label (golden-angle hues), for viewers.
+pub fn segment_colour(label: u32) -> [u8; 3] {
+    let h = (label as f64 * 0.618_033_988_75).fract() * 6.0;
+    let (s, v) = (0.65, 0.95);
+    let (i, f) = (h.floor() as u32, h.fract());
+    let (p, q, t) = (v * (1.0 - s), v * (1.0 - s * f), v * (1.0 - s * (1.0 - f)));
+    let (r, g, b) = match i % 6 {
+        0 => (v, t, p),
+        1 => (q, v, p),
+        2 => (p, v, t),
+        3 => (p, q, v),
+        4 => (t, p, v),
+        _ => (v, p, q),
+    };
+    [(r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8]
+}
+
+/// Writes the mesh with a per-face `int segment` property and a per-face colour.
+pub fn write_ply_with_face_labels(path: &Path, mesh: &TriMesh, labels: &[u32]) -> Result<()> {
+    write_atomic(path, |w| {
+        writeln!(
+            w,
+            "ply\nformat binary_little_endian 1.0\ncomment written by adf: one segment label per face"
+        )?;
+        writeln!(w, "element vertex {}", mesh.num_vertices())?;
+        writeln!(w, "property float x\nproperty float y\nproperty float z")?;
+        writeln!(w, "element face {}", mesh.num_faces())?;
+        writeln!(
+            w,
+            "property list uchar int vertex_indices\nproperty int segment\n\
+             property uchar red\nproperty uchar green\nproperty uchar blue\nend_header"
+        )?;
+        for p in &mesh.positions {
+            for c in p {
+                w.write_all(&(*c as f32).to_le_bytes())?;
+            }
+        }
+        for (f, &l) in mesh.faces.iter().zip(labels) {
+            w.write_all(&[3u8])?;
+            for &v in f {
+                w.write_all(&(v as i32).to_le_bytes())?;
+            }
+            w.write_all(&(l as i32).to_le_bytes())?;
+            w.write_all(&segment_colour(l))?;
+        }
+        Ok(())
+    })
+}
+
+/// Writes a Princeton Segmentation Benchmark `.seg`: one integer label per line, line i for
+/// face i.
+pub fn write_seg(path: &Path, labels: &[u32]) -> Result<()> {
+    write_atomic(path, |w| {
+        for l in labels {
+            writeln!(w, "{l}")?;
+        }
+        Ok(())
+    })
+}
+
+/// Reads a `.seg` file: one non-negative integer per non-empty line.
+pub fn read_seg(path: &Path) -> Result<Vec<u32>> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let text = std::str::from_utf8(&bytes)
+        .map_err(|e| Error::parse(path, format!("not text (invalid UTF-8 at byte {})", e.valid_up_to())))?;
+    let mut labels = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let s = line.trim();
+        if s.is_empty() {
+            continue;
+        }
+        let v: i64 = s
+            .parse()
+            .map_err(|_| Error::parse(path, format!("line {}: {s:?} is not an integer label", i + 1)))?;
+        if !(0..=u32::MAX as i64).contains(&v) {
+            return Err(Error::parse(path, format!("line {}: label {v} out of range", i + 1)));
+        }
+        labels.push(v as u32);
+    }
+    if labels.is_empty() {
+        return Err(Error::parse(path, "no labels"));
+    }
+    Ok(labels)
+}
+
+/// Writes a skeleton as JSON (`nodes`, `bones`, `levels`).
+pub fn write_skeleton_json(path: &Path, skeleton: &crate::skeleton::Skeleton) -> Result<()> {
+    write_atomic(path, |w| {
+        serde_json::to_writer(&mut *w, skeleton).map_err(std::io::Error::other)?;
+        writeln!(w)
+    })
+}
+
+/// Writes a skeleton as OBJ polylines (`v` and `l` lines), viewable in any mesh viewer.
+pub fn write_skeleton_obj(path: &Path, skeleton: &crate::skeleton::Skeleton) -> Result<()> {
+    write_atomic(path, |w| {
+        writeln!(
+            w,
+            "# adf skeleton: {} nodes, {} bones",
+            skeleton.nodes.len(),
+            skeleton.bones.len()
+        )?;
+        let mut next = 1;
+        for n in &skeleton.nodes {
+            writeln!(w, "# node {} {:?}", n.id, n.kind)?;
+            writeln!(w, "v {} {} {}", n.position[0], n.position[1], n.position[2])?;
+            next += 1;
+        }
+        for b in &skeleton.bones {
+            let first = next;
+            for p in &b.polyline {
+                writeln!(w, "v {} {} {}", p[0], p[1], p[2])?;
+                next += 1;
+            }
+            let ids: Vec<String> = (first..next).map(|i| i.to_string()).collect();
+            writeln!(w, "l {}", ids.join(" "))?;
+        }
+        Ok(())
+    })
+}

@@ -1,0 +1,115 @@
+//! `cargo bench --bench psb`: `segment` + `evaluate` over the 76 models of the Princeton
+//! Segmentation Benchmark in `../shared/psb`, one fixed parameter set (the defaults:
+//! t = 1, κ = 0.05, 3 levels), scored against every human segmentation of each model; prints
+//! per-category and mean scores beside the published ones (Chen et al. 2009, Rand Index error).
+
+use adf::eigen::Backend;
+use adf::evaluate::{Scores, compare};
+use adf::field::{self, AdfOptions};
+use adf::operator::{LaplaceBeltrami, MassKind};
+use adf::progress::Progress;
+use adf::skeleton::{self, SkeletonOptions};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::Instant;
+
+mod common;
+
+fn main() {
+    println!("machine: {}", common::machine());
+    let psb = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/psb");
+    let categories = std::fs::read_to_string(psb.join("categories.tsv")).expect("categories.tsv");
+    let options = SkeletonOptions::default();
+    println!(
+        "parameters: t = {}, kappa = {}, levels = {}, delta = {}, lumped mass, cpu backend",
+        options.t,
+        options.kappa,
+        options.levels,
+        AdfOptions::default().delta
+    );
+    let mut by_cat: BTreeMap<String, Vec<Scores>> = BTreeMap::new();
+    let mut all = Vec::new();
+    let mut seconds = Vec::new();
+    for line in categories.lines().skip(1) {
+        let mut it = line.split('\t');
+        let (Some(id), Some(cat)) = (it.next(), it.next()) else {
+            continue;
+        };
+        let t = Instant::now();
+        let mesh = adf::mesh::load(psb.join(format!("off/{id}.off"))).expect("mesh");
+        let op = LaplaceBeltrami::new(&mesh, MassKind::Lumped).expect("operator");
+        let t_min = *options.level_ts().last().unwrap();
+        let result = field::solve_for_adf(
+            &op,
+            t_min,
+            &AdfOptions::default(),
+            Backend::Cpu,
+            &Default::default(),
+            &Progress::hidden(),
+        )
+        .and_then(|pairs| skeleton::skeletonize(&mesh, &op, &pairs, &options, &AdfOptions::default()));
+        let analysis = match result {
+            Ok(a) => a,
+            Err(e) => {
+                println!("{id:>4} {cat:<12} failed: {e}");
+                continue;
+            }
+        };
+        seconds.push(t.elapsed().as_secs_f64());
+        let mut scores = Vec::new();
+        let mut refs: Vec<_> = std::fs::read_dir(psb.join(format!("seg/{id}")))
+            .unwrap()
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .collect();
+        refs.sort();
+        for r in refs {
+            let truth = adf::output::read_seg(&r).expect("seg");
+            scores.push(compare(&analysis.face_labels, &truth).expect("compare"));
+        }
+        let m = Scores::mean(&scores);
+        println!(
+            "{id:>4} {cat:<12} segments {:>3}  RI err {:.3}  HD {:.3}  GCE {:.3}  LCE {:.3}  ({} refs)",
+            analysis.segments,
+            m.rand_index_error,
+            m.hamming,
+            m.gce,
+            m.lce,
+            scores.len()
+        );
+        by_cat.entry(cat.to_string()).or_default().push(m);
+        all.push(m);
+    }
+    println!("\ncategory      models  RI err     HD    GCE    LCE");
+    for (cat, s) in &by_cat {
+        let m = Scores::mean(s);
+        println!(
+            "{cat:<12} {:>7}  {:.3}  {:.3}  {:.3}  {:.3}",
+            s.len(),
+            m.rand_index_error,
+            m.hamming,
+            m.gce,
+            m.lce
+        );
+    }
+    let m = Scores::mean(&all);
+    println!(
+        "{:<12} {:>7}  {:.3}  {:.3}  {:.3}  {:.3}",
+        "MEAN",
+        all.len(),
+        m.rand_index_error,
+        m.hamming,
+        m.gce,
+        m.lce
+    );
+    seconds.sort_by(f64::total_cmp);
+    println!(
+        "time per model: median {:.2} s, total {:.1} s",
+        seconds.get(seconds.len() / 2).copied().unwrap_or(0.0),
+        seconds.iter().sum::<f64>()
+    );
+    println!(
+        "published Rand Index error (Chen et al. 2009, whole benchmark): human 0.10, Randomized \
+         Cuts 0.15, Normalized Cuts 0.17, Shape Diameter 0.17, Core Extraction 0.21, Random \
+         Walks 0.21, Fitting Primitives 0.21, K-Means 0.25"
+    );
+}

@@ -1,0 +1,804 @@
+//! Stage 5b–6: joints and bones from the Reeb graph of ADF_t, the hierarchy over t, t/2, …,
+//! the final skeleton and the segmentation (paper §5.3–5.5).
+//!
+//! Conventions and the choices the paper leaves open:
+//! - ε = κ·μ with μ = (1/A) Σ_{i≥1} e^{−tλ_i/λ₁} over the pairs the ADF sums: the value ADF_t
+//!   would take if every M-orthonormal φ_i were constant (φ_i² = 1/A). The paper writes 1/N
+//!   for its vertex-normalised vectors and sums from i = 0; ours matches our ADF (i ≥ 1).
+//! - An arc shorter than 2ε (in ADF value) is absorbed into one joint with both ends; a sink
+//!   arc (ending at a maximum) shorter than 3ε is absorbed into its start joint; arcs from a
+//!   source (minimum) with no brother, and recursively their unbranched continuations, are
+//!   absorbed too ("sink edges" of §5.3). An absorption that would join two nodes already in
+//!   one joint is refused, so no handle is ever collapsed: the skeleton keeps the surface's
+//!   loops.
+//! - A joint that contains a maximum is an *improvement* joint: detail the scale t missed.
+//! - Refinement (§5.4) grafts a bone of the finer level onto an improvement joint when both
+//!   of its end points lie in that joint's area, splits the joint into its connected pieces
+//!   when the bone disconnects it, and never removes a coarse node.
+//! - In the output skeleton a regular joint with exactly two bone ends (no branching) is
+//!   dissolved and its bones joined, so a plain ellipsoid is one bone.
+
+use crate::error::{Error, Result};
+use crate::mesh::TriMesh;
+use crate::reeb::{CriticalKind, ReebGraph, reeb_graph};
+use serde::Serialize;
+
+/// Parameters of the skeleton.
+#[derive(Clone, Debug, Serialize)]
+pub struct SkeletonOptions {
+    /// The coarsest scale t.
+    pub t: f64,
+    /// ε = κμ.
+    pub kappa: f64,
+    /// Levels t, t/2, …, t/2^(levels−1); refinement stops early when no improvement joint is
+    /// left.
+    pub levels: usize,
+    /// Level-set bands per bone polyline.
+    pub samples: usize,
+}
+
+impl Default for SkeletonOptions {
+    fn default() -> Self {
+        SkeletonOptions {
+            t: 1.0,
+            kappa: 0.05,
+            levels: 3,
+            samples: 8,
+        }
+    }
+}
+
+impl SkeletonOptions {
+    /// The t of each level, coarse to fine.
+    pub fn level_ts(&self) -> Vec<f64> {
+        (0..self.levels.max(1))
+            .map(|l| self.t / (1u64 << l) as f64)
+            .collect()
+    }
+}
+
+/// What a skeleton node is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NodeKind {
+    /// A branching (or end) joint.
+    Joint,
+    /// A joint containing maxima: detail not captured at its scale.
+    Improvement,
+    /// The end of a bone at a maximum (a protrusion's tip).
+    Tip,
+}
+
+/// A skeleton node.
+#[derive(Clone, Debug, Serialize)]
+pub struct SkeletonNode {
+    /// Index in `nodes`.
+    pub id: usize,
+    /// Joint, improvement joint or tip.
+    pub kind: NodeKind,
+    /// Centre of mass of the joint area (a tip: its vertex).
+    pub position: [f64; 3],
+    /// Mesh vertices of the joint area (a tip: its vertex).
+    pub vertices: Vec<u32>,
+}
+
+/// A skeleton bone.
+#[derive(Clone, Debug, Serialize)]
+pub struct SkeletonBone {
+    /// Index in `bones`.
+    pub id: usize,
+    /// Node at its lower-ADF end.
+    pub from: usize,
+    /// Node at its higher-ADF end.
+    pub to: usize,
+    /// From `from`'s position through level-set centres to `to`'s.
+    pub polyline: Vec<[f64; 3]>,
+    /// Mesh vertices of the bone area.
+    pub vertices: Vec<u32>,
+    /// The t of the level the bone came from.
+    pub t: f64,
+}
+
+/// The final skeleton.
+#[derive(Clone, Debug, Serialize)]
+pub struct Skeleton {
+    /// Joints, improvement joints and tips.
+    pub nodes: Vec<SkeletonNode>,
+    /// Bones.
+    pub bones: Vec<SkeletonBone>,
+    /// The t values used, coarse to fine.
+    pub levels: Vec<f64>,
+    /// ε of each level.
+    pub epsilons: Vec<f64>,
+}
+
+impl Skeleton {
+    /// Independent cycles: bones − nodes + connected components.
+    pub fn loops(&self) -> usize {
+        let mut p: Vec<usize> = (0..self.nodes.len()).collect();
+        fn find(p: &mut [usize], mut x: usize) -> usize {
+            while p[x] != x {
+                p[x] = p[p[x]];
+                x = p[x];
+            }
+            x
+        }
+        let mut comps = self.nodes.len();
+        for b in &self.bones {
+            let (x, y) = (find(&mut p, b.from), find(&mut p, b.to));
+            if x != y {
+                p[x] = y;
+                comps -= 1;
+            }
+        }
+        self.bones.len() + comps - self.nodes.len()
+    }
+
+    /// Nodes of a kind.
+    pub fn count(&self, kind: NodeKind) -> usize {
+        self.nodes.iter().filter(|n| n.kind == kind).count()
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum NodeRef {
+    Joint(usize),
+    Tip(usize),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Owner {
+    Joint(usize),
+    Bone(usize),
+}
+
+#[derive(Clone, Debug)]
+struct Joint {
+    improvement: bool,
+}
+
+#[derive(Clone, Debug)]
+struct Bone {
+    from: NodeRef,
+    to: NodeRef,
+    /// Critical vertices at its two ends (from, to).
+    ends: [u32; 2],
+    /// Index of the level it came from.
+    level: usize,
+}
+
+/// The joints and bones of one or more levels, as ownership of mesh vertices.
+#[derive(Clone, Debug)]
+struct Structure {
+    owner: Vec<Owner>,
+    joints: Vec<Joint>,
+    tips: Vec<u32>,
+    bones: Vec<Bone>,
+}
+
+/// One level: ADF values, ε, and its Reeb graph.
+pub struct Level {
+    /// Scale.
+    pub t: f64,
+    /// ε = κμ.
+    pub epsilon: f64,
+    /// ADF_t per vertex.
+    pub values: Vec<f64>,
+    /// The Reeb graph of `values`.
+    pub graph: ReebGraph,
+}
+
+impl Level {
+    /// ε and the Reeb graph for ADF values at scale t (`mu` as in the module docs).
+    pub fn new(mesh: &TriMesh, t: f64, values: Vec<f64>, mu: f64, kappa: f64) -> Result<Level> {
+        let graph = reeb_graph(mesh, &values)?;
+        Ok(Level {
+            t,
+            epsilon: kappa * mu,
+            values,
+            graph,
+        })
+    }
+}
+
+struct UnionFind(Vec<usize>);
+impl UnionFind {
+    fn new(n: usize) -> Self {
+        UnionFind((0..n).collect())
+    }
+    fn find(&mut self, mut x: usize) -> usize {
+        while self.0[x] != x {
+            self.0[x] = self.0[self.0[x]];
+            x = self.0[x];
+        }
+        x
+    }
+    fn union(&mut self, a: usize, b: usize) -> bool {
+        let (a, b) = (self.find(a), self.find(b));
+        if a == b {
+            return false;
+        }
+        self.0[a] = b;
+        true
+    }
+}
+
+/// Joints and bones of one level (§5.3).
+fn level_structure(level: &Level, level_index: usize) -> Structure {
+    let g = &level.graph;
+    let f = &level.values;
+    let eps = level.epsilon;
+    let nn = g.nodes.len();
+    let span = |a: usize| f[g.nodes[g.arcs[a].to].vertex as usize] - f[g.nodes[g.arcs[a].from].vertex as usize];
+    let is_sink = |a: usize| g.nodes[g.arcs[a].to].kind == CriticalKind::Maximum;
+    let mut uf = UnionFind::new(nn);
+    let mut absorbed = vec![false; g.arcs.len()];
+    let mut order: Vec<usize> = (0..g.arcs.len()).collect();
+    order.sort_by(|&a, &b| span(a).total_cmp(&span(b)));
+    for &a in &order {
+        let limit = if is_sink(a) { 3.0 } else { 2.0 } * eps;
+        if span(a) < limit && uf.union(g.arcs[a].from, g.arcs[a].to) {
+            absorbed[a] = true;
+        }
+    }
+    // Unbranched arcs from sources, and their unbranched continuations (not into maxima).
+    let mut out: Vec<Vec<usize>> = vec![Vec::new(); nn];
+    let mut inc: Vec<Vec<usize>> = vec![Vec::new(); nn];
+    for (a, arc) in g.arcs.iter().enumerate() {
+        out[arc.from].push(a);
+        inc[arc.to].push(a);
+    }
+    let mut trunk = vec![false; g.arcs.len()];
+    let mut by_value: Vec<usize> = (0..nn).collect();
+    by_value.sort_by_key(|&n| g.rank[g.nodes[n].vertex as usize]);
+    for &n in &by_value {
+        let parent_ok = inc[n].is_empty() || (inc[n].len() == 1 && trunk[inc[n][0]]);
+        if out[n].len() == 1 && parent_ok {
+            let a = out[n][0];
+            if !is_sink(a) {
+                trunk[a] = true;
+                if !absorbed[a] && uf.union(g.arcs[a].from, g.arcs[a].to) {
+                    absorbed[a] = true;
+                }
+            }
+        }
+    }
+    // Classes → joints; a lone maximum is a tip.
+    let mut class_size = vec![0usize; nn];
+    for n in 0..nn {
+        let r = uf.find(n);
+        class_size[r] += 1;
+    }
+    let mut node_ref = vec![NodeRef::Tip(0); nn];
+    let mut joint_of_root = vec![usize::MAX; nn];
+    let mut s = Structure {
+        owner: vec![Owner::Joint(0); f.len()],
+        joints: Vec::new(),
+        tips: Vec::new(),
+        bones: Vec::new(),
+    };
+    for (n, node) in g.nodes.iter().enumerate() {
+        let r = uf.find(n);
+        if node.kind == CriticalKind::Maximum && class_size[r] == 1 {
+            node_ref[n] = NodeRef::Tip(s.tips.len());
+            s.tips.push(node.vertex);
+        } else {
+            if joint_of_root[r] == usize::MAX {
+                joint_of_root[r] = s.joints.len();
+                s.joints.push(Joint { improvement: false });
+            }
+            let j = joint_of_root[r];
+            node_ref[n] = NodeRef::Joint(j);
+            if node.kind == CriticalKind::Maximum {
+                s.joints[j].improvement = true;
+            }
+        }
+    }
+    // Bones for the kept arcs.
+    let mut bone_of_arc = vec![usize::MAX; g.arcs.len()];
+    for (a, arc) in g.arcs.iter().enumerate() {
+        if !absorbed[a] {
+            bone_of_arc[a] = s.bones.len();
+            s.bones.push(Bone {
+                from: node_ref[arc.from],
+                to: node_ref[arc.to],
+                ends: [g.nodes[arc.from].vertex, g.nodes[arc.to].vertex],
+                level: level_index,
+            });
+        }
+    }
+    // Ownership: node vertices, arc vertices by joint areas J_s, J_e and bone areas.
+    for (n, node) in g.nodes.iter().enumerate() {
+        s.owner[node.vertex as usize] = match node_ref[n] {
+            NodeRef::Joint(j) => Owner::Joint(j),
+            NodeRef::Tip(_) => {
+                let a = inc[n][0];
+                Owner::Bone(bone_of_arc[a])
+            }
+        };
+    }
+    for (a, arc) in g.arcs.iter().enumerate() {
+        let (fs, fe) = (f[g.nodes[arc.from].vertex as usize], f[g.nodes[arc.to].vertex as usize]);
+        let from_joint = match node_ref[arc.from] {
+            NodeRef::Joint(j) => j,
+            NodeRef::Tip(_) => unreachable!("a tip has no outgoing arc"),
+        };
+        for &v in &arc.vertices {
+            let fv = f[v as usize];
+            s.owner[v as usize] = if absorbed[a] {
+                Owner::Joint(from_joint)
+            } else if fv <= fs + eps {
+                Owner::Joint(from_joint)
+            } else if let (NodeRef::Joint(j), true) = (node_ref[arc.to], fv >= fe - eps) {
+                Owner::Joint(j)
+            } else {
+                Owner::Bone(bone_of_arc[a])
+            };
+        }
+    }
+    s
+}
+
+impl Structure {
+    fn vertices_of(&self, o: Owner) -> Vec<u32> {
+        (0..self.owner.len() as u32)
+            .filter(|&v| self.owner[v as usize] == o)
+            .collect()
+    }
+
+    /// Grafts the finer level's bones onto improvement joints (§5.4). Returns the number of
+    /// bones grafted.
+    fn refine(
+        &mut self,
+        fine: &Level,
+        fine_s: &Structure,
+        adjacency: &(Vec<usize>, Vec<u32>),
+    ) -> usize {
+        let (offsets, nbrs) = adjacency;
+        let g = &fine.graph;
+        let maxima: Vec<u32> = g
+            .nodes
+            .iter()
+            .filter(|n| n.kind == CriticalKind::Maximum)
+            .map(|n| n.vertex)
+            .collect();
+        let mut grafted = 0;
+        let joints_now = self.joints.len();
+        for j in 0..joints_now {
+            if !self.joints[j].improvement {
+                continue;
+            }
+            let mut new_bones = Vec::new();
+            for (fb, bone) in fine_s.bones.iter().enumerate() {
+                if matches!(bone.from, NodeRef::Tip(_)) {
+                    continue;
+                }
+                let [start, end] = bone.ends;
+                if self.owner[start as usize] != Owner::Joint(j)
+                    || self.owner[end as usize] != Owner::Joint(j)
+                {
+                    continue;
+                }
+                let area: Vec<u32> = (0..fine_s.owner.len() as u32)
+                    .filter(|&v| {
+                        fine_s.owner[v as usize] == Owner::Bone(fb)
+                            && self.owner[v as usize] == Owner::Joint(j)
+                    })
+                    .collect();
+                if area.is_empty() {
+                    continue;
+                }
+                let id = self.bones.len();
+                for &v in &area {
+                    self.owner[v as usize] = Owner::Bone(id);
+                }
+                let to = match bone.to {
+                    NodeRef::Tip(_) => {
+                        self.tips.push(end);
+                        NodeRef::Tip(self.tips.len() - 1)
+                    }
+                    NodeRef::Joint(_) => NodeRef::Joint(j),
+                };
+                self.bones.push(Bone {
+                    from: NodeRef::Joint(j),
+                    to,
+                    ends: bone.ends,
+                    level: bone.level,
+                });
+                new_bones.push((id, start, end, matches!(bone.to, NodeRef::Joint(_))));
+                grafted += 1;
+            }
+            if new_bones.is_empty() {
+                continue;
+            }
+            // Split the joint into its connected pieces.
+            let rest = self.vertices_of(Owner::Joint(j));
+            let mut piece = vec![usize::MAX; self.owner.len()];
+            let mut pieces = 0usize;
+            for &seed in &rest {
+                if piece[seed as usize] != usize::MAX {
+                    continue;
+                }
+                let id = if pieces == 0 { j } else { self.joints.len() + pieces - 1 };
+                let mut stack = vec![seed];
+                piece[seed as usize] = id;
+                while let Some(v) = stack.pop() {
+                    for &u in &nbrs[offsets[v as usize]..offsets[v as usize + 1]] {
+                        if piece[u as usize] == usize::MAX && self.owner[u as usize] == Owner::Joint(j) {
+                            piece[u as usize] = id;
+                            stack.push(u);
+                        }
+                    }
+                }
+                pieces += 1;
+            }
+            for _ in 1..pieces {
+                self.joints.push(Joint { improvement: false });
+            }
+            for &v in &rest {
+                self.owner[v as usize] = Owner::Joint(piece[v as usize]);
+            }
+            // Improvement where a fine maximum is still inside a piece.
+            self.joints[j].improvement = false;
+            for &m in &maxima {
+                if let Owner::Joint(p) = self.owner[m as usize] {
+                    if p == j || p >= joints_now {
+                        self.joints[p].improvement = true;
+                    }
+                }
+            }
+            // Grafted bones attach to the pieces holding their end points.
+            for &(id, start, end, to_joint) in &new_bones {
+                if let Owner::Joint(p) = self.owner[start as usize] {
+                    self.bones[id].from = NodeRef::Joint(p);
+                }
+                if to_joint {
+                    if let Owner::Joint(p) = self.owner[end as usize] {
+                        self.bones[id].to = NodeRef::Joint(p);
+                    }
+                }
+            }
+            // Older bones attach to the piece they touch most.
+            if pieces > 1 {
+                for b in 0..self.bones.len() {
+                    if new_bones.iter().any(|nb| nb.0 == b) {
+                        continue;
+                    }
+                    let touches = |s: &Structure| {
+                        let mut count = std::collections::HashMap::<usize, usize>::new();
+                        for v in 0..s.owner.len() {
+                            if s.owner[v] != Owner::Bone(b) {
+                                continue;
+                            }
+                            for &u in &nbrs[offsets[v]..offsets[v + 1]] {
+                                if let Owner::Joint(p) = s.owner[u as usize] {
+                                    if p == j || p >= joints_now {
+                                        *count.entry(p).or_default() += 1;
+                                    }
+                                }
+                            }
+                        }
+                        count.into_iter().max_by_key(|&(p, c)| (c, std::cmp::Reverse(p))).map(|x| x.0)
+                    };
+                    let best = touches(self);
+                    if let Some(p) = best {
+                        let bone = &mut self.bones[b];
+                        if bone.from == NodeRef::Joint(j) {
+                            bone.from = NodeRef::Joint(p);
+                        }
+                        if bone.to == NodeRef::Joint(j) {
+                            bone.to = NodeRef::Joint(p);
+                        }
+                    }
+                }
+            }
+        }
+        grafted
+    }
+}
+
+
+/// Skeleton, segmentation and what produced them.
+#[derive(Clone, Debug)]
+pub struct Analysis {
+    /// The final skeleton.
+    pub skeleton: Skeleton,
+    /// Segment of every face, 0-based and contiguous.
+    pub face_labels: Vec<u32>,
+    /// Number of segments.
+    pub segments: usize,
+    /// Bones grafted at each refinement level (first entry: the coarse level's bones).
+    pub bones_per_level: Vec<usize>,
+}
+
+/// Computes the skeleton and segmentation of a mesh from ADF values of each level (coarse
+/// to fine, `levels[l].t` halving), `weights` the per-vertex areas (lumped mass).
+pub fn analyse(
+    mesh: &TriMesh,
+    levels: &[Level],
+    weights: &[f64],
+    samples: usize,
+) -> Result<Analysis> {
+    let first = levels
+        .first()
+        .ok_or_else(|| Error::InvalidRequest("no level to analyse".into()))?;
+    let mut s = level_structure(first, 0);
+    let mut bones_per_level = vec![s.bones.len()];
+    let adjacency = mesh.vertex_neighbours();
+    let mut used = 1;
+    for (l, fine) in levels.iter().enumerate().skip(1) {
+        if !s.joints.iter().any(|j| j.improvement) {
+            break;
+        }
+        let fine_s = level_structure(fine, l);
+        bones_per_level.push(s.refine(fine, &fine_s, &adjacency));
+        used += 1;
+    }
+    let face_labels = segment(mesh, &s);
+    let segments = face_labels.iter().map(|&l| l as usize + 1).max().unwrap_or(0);
+    let skeleton = assemble(mesh, &s, &levels[..used], weights, samples);
+    Ok(Analysis {
+        skeleton,
+        face_labels,
+        segments,
+        bones_per_level,
+    })
+}
+
+fn centroid(mesh: &TriMesh, vertices: &[u32], weights: &[f64]) -> [f64; 3] {
+    let (mut c, mut w) = ([0.0; 3], 0.0);
+    for &v in vertices {
+        let p = mesh.positions[v as usize];
+        let m = weights[v as usize];
+        for d in 0..3 {
+            c[d] += m * p[d];
+        }
+        w += m;
+    }
+    if w > 0.0 {
+        [c[0] / w, c[1] / w, c[2] / w]
+    } else {
+        [0.0; 3]
+    }
+}
+
+/// Final geometry (§5.5): joint centres, bone polylines through level-set band centroids,
+/// regular two-bone joints dissolved.
+fn assemble(
+    mesh: &TriMesh,
+    s: &Structure,
+    levels: &[Level],
+    weights: &[f64],
+    samples: usize,
+) -> Skeleton {
+    let nj = s.joints.len();
+    let mut joint_vertices: Vec<Vec<u32>> = vec![Vec::new(); nj];
+    let mut bone_vertices: Vec<Vec<u32>> = vec![Vec::new(); s.bones.len()];
+    for (v, o) in s.owner.iter().enumerate() {
+        match *o {
+            Owner::Joint(j) => joint_vertices[j].push(v as u32),
+            Owner::Bone(b) => bone_vertices[b].push(v as u32),
+        }
+    }
+    // Nodes: joints then tips.
+    let mut nodes: Vec<SkeletonNode> = Vec::new();
+    let node_of = |r: NodeRef| -> usize {
+        match r {
+            NodeRef::Joint(j) => j,
+            NodeRef::Tip(t) => nj + t,
+        }
+    };
+    for (j, joint) in s.joints.iter().enumerate() {
+        nodes.push(SkeletonNode {
+            id: j,
+            kind: if joint.improvement {
+                NodeKind::Improvement
+            } else {
+                NodeKind::Joint
+            },
+            position: centroid(mesh, &joint_vertices[j], weights),
+            vertices: joint_vertices[j].clone(),
+        });
+    }
+    for (t, &v) in s.tips.iter().enumerate() {
+        nodes.push(SkeletonNode {
+            id: nj + t,
+            kind: NodeKind::Tip,
+            position: mesh.positions[v as usize],
+            vertices: vec![v],
+        });
+    }
+    let mut bones: Vec<SkeletonBone> = s
+        .bones
+        .iter()
+        .enumerate()
+        .map(|(b, bone)| {
+            let (from, to) = (node_of(bone.from), node_of(bone.to));
+            let values = &levels[bone.level.min(levels.len() - 1)].values;
+            let mut verts = bone_vertices[b].clone();
+            verts.sort_by(|&x, &y| values[x as usize].total_cmp(&values[y as usize]));
+            let mut polyline = vec![nodes[from].position];
+            let per = verts.len().div_ceil(samples.max(1)).max(1);
+            for band in verts.chunks(per) {
+                polyline.push(centroid(mesh, band, weights));
+            }
+            polyline.push(nodes[to].position);
+            SkeletonBone {
+                id: b,
+                from,
+                to,
+                polyline,
+                vertices: bone_vertices[b].clone(),
+                t: levels[bone.level.min(levels.len() - 1)].t,
+            }
+        })
+        .collect();
+    // Dissolve regular joints with exactly two bone ends on two different bones.
+    let mut alive = vec![true; nodes.len()];
+    loop {
+        let mut changed = false;
+        for j in 0..nj {
+            if !alive[j] || nodes[j].kind != NodeKind::Joint {
+                continue;
+            }
+            let ends: Vec<(usize, bool)> = bones
+                .iter()
+                .enumerate()
+                .flat_map(|(b, bone)| {
+                    let mut e = Vec::new();
+                    if bone.from == j {
+                        e.push((b, false));
+                    }
+                    if bone.to == j {
+                        e.push((b, true));
+                    }
+                    e
+                })
+                .collect();
+            if ends.len() != 2 || ends[0].0 == ends[1].0 {
+                continue;
+            }
+            let (b1, b1_ends_here) = ends[0];
+            let (b2, b2_ends_here) = ends[1];
+            // Orient both towards and away from j, then join.
+            let mut first = bones[b1].clone();
+            if !b1_ends_here {
+                std::mem::swap(&mut first.from, &mut first.to);
+                first.polyline.reverse();
+            }
+            let mut second = bones[b2].clone();
+            if b2_ends_here {
+                std::mem::swap(&mut second.from, &mut second.to);
+                second.polyline.reverse();
+            }
+            let mut polyline = first.polyline;
+            polyline.extend(second.polyline.into_iter().skip(1));
+            let mut vertices = first.vertices;
+            vertices.extend(&nodes[j].vertices);
+            vertices.extend(second.vertices);
+            let merged = SkeletonBone {
+                id: 0,
+                from: first.from,
+                to: second.to,
+                polyline,
+                vertices,
+                t: first.t.max(second.t),
+            };
+            let (lo, hi) = (b1.min(b2), b1.max(b2));
+            bones.remove(hi);
+            bones.remove(lo);
+            bones.push(merged);
+            alive[j] = false;
+            changed = true;
+        }
+        if !changed {
+            break;
+        }
+    }
+    // Renumber the surviving nodes.
+    let mut new_id = vec![usize::MAX; nodes.len()];
+    let mut kept = Vec::new();
+    for (i, mut n) in nodes.into_iter().enumerate() {
+        if alive[i] {
+            new_id[i] = kept.len();
+            n.id = kept.len();
+            kept.push(n);
+        }
+    }
+    for (i, b) in bones.iter_mut().enumerate() {
+        b.id = i;
+        b.from = new_id[b.from];
+        b.to = new_id[b.to];
+    }
+    Skeleton {
+        nodes: kept,
+        bones,
+        levels: levels.iter().map(|l| l.t).collect(),
+        epsilons: levels.iter().map(|l| l.epsilon).collect(),
+    }
+}
+
+/// Segments (§5.5): a joint with two bones joins them, a joint with one bone joins it, a
+/// one-parent-many-children joint joins its parent bone, other joints stay alone. Face
+/// label: the majority label of its vertices (the lowest vertex's label on a three-way tie).
+fn segment(mesh: &TriMesh, s: &Structure) -> Vec<u32> {
+    let nj = s.joints.len();
+    let item = |o: Owner| match o {
+        Owner::Joint(j) => j,
+        Owner::Bone(b) => nj + b,
+    };
+    let mut uf = UnionFind::new(nj + s.bones.len());
+    for j in 0..nj {
+        let parents: Vec<usize> = (0..s.bones.len())
+            .filter(|&b| s.bones[b].to == NodeRef::Joint(j))
+            .collect();
+        let children: Vec<usize> = (0..s.bones.len())
+            .filter(|&b| s.bones[b].from == NodeRef::Joint(j))
+            .collect();
+        let degree = parents.len() + children.len();
+        if degree == 2 || degree == 1 {
+            for &b in parents.iter().chain(&children) {
+                uf.union(j, nj + b);
+            }
+        } else if parents.len() == 1 && children.len() >= 2 {
+            uf.union(j, nj + parents[0]);
+        }
+    }
+    let vertex_item: Vec<usize> = s.owner.iter().map(|&o| uf.find(item(o))).collect();
+    let mut compact = std::collections::HashMap::new();
+    mesh.faces
+        .iter()
+        .map(|f| {
+            let l = f.map(|v| vertex_item[v as usize]);
+            let pick = if l[0] == l[1] || l[0] == l[2] {
+                l[0]
+            } else if l[1] == l[2] {
+                l[1]
+            } else {
+                l[(0..3).min_by_key(|&k| f[k]).unwrap()]
+            };
+            let next = compact.len() as u32;
+            *compact.entry(pick).or_insert(next)
+        })
+        .collect()
+}
+
+/// μ of a level: `(1/A) Σ_{i=1..=used} e^{−tλ_i/λ₁}`.
+pub fn mu(values: &[f64], used: usize, t: f64, area: f64) -> f64 {
+    let l1 = values[1];
+    (1..=used.min(values.len() - 1))
+        .map(|i| (-t * values[i] / l1).exp())
+        .sum::<f64>()
+        / area
+}
+
+/// The whole §5 pipeline from eigenpairs: ADF at each level's t, Reeb graphs, joints and
+/// bones, refinement, skeleton and segmentation. `pairs` must reach far enough for the
+/// finest t (see [`crate::field::solve_for_adf`]).
+pub fn skeletonize(
+    mesh: &TriMesh,
+    op: &crate::operator::LaplaceBeltrami,
+    pairs: &crate::eigen::Eigenpairs,
+    options: &SkeletonOptions,
+    adf_options: &crate::field::AdfOptions,
+) -> Result<Analysis> {
+    if !(options.kappa > 0.0 && options.kappa.is_finite()) {
+        return Err(Error::InvalidRequest(format!(
+            "kappa must be positive, got {}",
+            options.kappa
+        )));
+    }
+    let weights: Vec<f64> = match &op.mass {
+        crate::operator::Mass::Lumped(m) => m.clone(),
+        crate::operator::Mass::Fem(m) => (0..m.n)
+            .map(|i| (m.row_ptr[i]..m.row_ptr[i + 1]).map(|p| m.vals[p]).sum())
+            .collect(),
+    };
+    let mut levels = Vec::new();
+    for t in options.level_ts() {
+        let field = crate::field::adf(pairs, t, adf_options)?;
+        let mu = mu(&pairs.values, field.pairs_used, t, op.area);
+        levels.push(Level::new(mesh, t, field.values, mu, options.kappa)?);
+    }
+    analyse(mesh, &levels, &weights, options.samples)
+}
