@@ -47,7 +47,9 @@ fn main() {
             &Default::default(),
             &Progress::hidden(),
         )
-        .and_then(|pairs| skeleton::skeletonize(&mesh, &op, &pairs, &options, &AdfOptions::default()));
+        .and_then(|pairs| {
+            skeleton::skeletonize(&mesh, &op, &pairs, &options, &AdfOptions::default())
+        });
         let analysis = match result {
             Ok(a) => a,
             Err(e) => {

@@ -151,7 +151,10 @@ struct SkeletonArgs {
 impl SkeletonArgs {
     fn options(&self) -> Result<SkeletonOptions> {
         if !(self.t > 0.0 && self.t.is_finite()) {
-            return Err(Error::InvalidRequest(format!("-t must be positive, got {}", self.t)));
+            return Err(Error::InvalidRequest(format!(
+                "-t must be positive, got {}",
+                self.t
+            )));
         }
         let levels = match (self.levels, self.t_min) {
             (Some(l), _) => l,
@@ -166,7 +169,9 @@ impl SkeletonArgs {
             (None, None) => SkeletonOptions::default().levels,
         };
         if !(1..=12).contains(&levels) {
-            return Err(Error::InvalidRequest(format!("--levels must be 1..=12, got {levels}")));
+            return Err(Error::InvalidRequest(format!(
+                "--levels must be 1..=12, got {levels}"
+            )));
         }
         Ok(SkeletonOptions {
             t: self.t,
@@ -317,7 +322,14 @@ fn run(cli: Cli) -> Result<()> {
             obj,
             solver,
             common,
-        } => skeleton_command(&mesh, &skel, out.as_deref(), obj.as_deref(), &solver, &common),
+        } => skeleton_command(
+            &mesh,
+            &skel,
+            out.as_deref(),
+            obj.as_deref(),
+            &solver,
+            &common,
+        ),
         Command::Segment {
             mesh,
             skel,
@@ -325,7 +337,14 @@ fn run(cli: Cli) -> Result<()> {
             ply,
             solver,
             common,
-        } => segment_command(&mesh, &skel, out.as_deref(), ply.as_deref(), &solver, &common),
+        } => segment_command(
+            &mesh,
+            &skel,
+            out.as_deref(),
+            ply.as_deref(),
+            &solver,
+            &common,
+        ),
         Command::Evaluate { seg, truth, common } => evaluate_command(&seg, &truth, &common),
         Command::Demo { out, common } => demo(&out, &common),
         Command::Generate { shape, level, out } => {
@@ -847,12 +866,18 @@ fn seg_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     for p in paths {
         if p.is_dir() {
             let mut found: Vec<PathBuf> = std::fs::read_dir(p)
-                .map_err(|e| Error::Io { path: p.clone(), source: e })?
+                .map_err(|e| Error::Io {
+                    path: p.clone(),
+                    source: e,
+                })?
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|f| f.extension().is_some_and(|x| x == "seg"))
                 .collect();
             if found.is_empty() {
-                return Err(Error::InvalidRequest(format!("{}: no .seg files in this folder", p.display())));
+                return Err(Error::InvalidRequest(format!(
+                    "{}: no .seg files in this folder",
+                    p.display()
+                )));
             }
             found.sort();
             files.extend(found);
@@ -877,7 +902,9 @@ fn evaluate_command(seg: &Path, truth: &[PathBuf], common: &Common) -> Result<()
     }
     let mean = adf::evaluate::Scores::mean(&scores);
     if common.json {
-        print_json(&json!({ "faces": ours.len(), "references": per.len(), "mean": mean, "each": per }));
+        print_json(
+            &json!({ "faces": ours.len(), "references": per.len(), "mean": mean, "each": per }),
+        );
     } else {
         println!(
             "{} against {} reference(s): Rand index error {:.4}, Hamming {:.4} (Rm {:.4}, Rf {:.4}), GCE {:.4}, LCE {:.4}",

@@ -265,19 +265,29 @@ pub fn write_seg(path: &Path, labels: &[u32]) -> Result<()> {
 /// Reads a `.seg` file: one non-negative integer per non-empty line.
 pub fn read_seg(path: &Path) -> Result<Vec<u32>> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let text = std::str::from_utf8(&bytes)
-        .map_err(|e| Error::parse(path, format!("not text (invalid UTF-8 at byte {})", e.valid_up_to())))?;
+    let text = std::str::from_utf8(&bytes).map_err(|e| {
+        Error::parse(
+            path,
+            format!("not text (invalid UTF-8 at byte {})", e.valid_up_to()),
+        )
+    })?;
     let mut labels = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let s = line.trim();
         if s.is_empty() {
             continue;
         }
-        let v: i64 = s
-            .parse()
-            .map_err(|_| Error::parse(path, format!("line {}: {s:?} is not an integer label", i + 1)))?;
+        let v: i64 = s.parse().map_err(|_| {
+            Error::parse(
+                path,
+                format!("line {}: {s:?} is not an integer label", i + 1),
+            )
+        })?;
         if !(0..=u32::MAX as i64).contains(&v) {
-            return Err(Error::parse(path, format!("line {}: label {v} out of range", i + 1)));
+            return Err(Error::parse(
+                path,
+                format!("line {}: label {v} out of range", i + 1),
+            ));
         }
         labels.push(v as u32);
     }

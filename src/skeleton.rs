@@ -165,6 +165,8 @@ struct Bone {
     ends: [u32; 2],
     /// Index of the level it came from.
     level: usize,
+    /// Its arc in that level's Reeb graph.
+    arc: usize,
 }
 
 /// The joints and bones of one or more levels, as ownership of mesh vertices.
@@ -229,7 +231,9 @@ fn level_structure(level: &Level, level_index: usize) -> Structure {
     let f = &level.values;
     let eps = level.epsilon;
     let nn = g.nodes.len();
-    let span = |a: usize| f[g.nodes[g.arcs[a].to].vertex as usize] - f[g.nodes[g.arcs[a].from].vertex as usize];
+    let span = |a: usize| {
+        f[g.nodes[g.arcs[a].to].vertex as usize] - f[g.nodes[g.arcs[a].from].vertex as usize]
+    };
     let is_sink = |a: usize| g.nodes[g.arcs[a].to].kind == CriticalKind::Maximum;
     let mut uf = UnionFind::new(nn);
     let mut absorbed = vec![false; g.arcs.len()];
@@ -304,6 +308,7 @@ fn level_structure(level: &Level, level_index: usize) -> Structure {
                 to: node_ref[arc.to],
                 ends: [g.nodes[arc.from].vertex, g.nodes[arc.to].vertex],
                 level: level_index,
+                arc: a,
             });
         }
     }
@@ -318,16 +323,17 @@ fn level_structure(level: &Level, level_index: usize) -> Structure {
         };
     }
     for (a, arc) in g.arcs.iter().enumerate() {
-        let (fs, fe) = (f[g.nodes[arc.from].vertex as usize], f[g.nodes[arc.to].vertex as usize]);
+        let (fs, fe) = (
+            f[g.nodes[arc.from].vertex as usize],
+            f[g.nodes[arc.to].vertex as usize],
+        );
         let from_joint = match node_ref[arc.from] {
             NodeRef::Joint(j) => j,
             NodeRef::Tip(_) => unreachable!("a tip has no outgoing arc"),
         };
         for &v in &arc.vertices {
             let fv = f[v as usize];
-            s.owner[v as usize] = if absorbed[a] {
-                Owner::Joint(from_joint)
-            } else if fv <= fs + eps {
+            s.owner[v as usize] = if absorbed[a] || fv <= fs + eps {
                 Owner::Joint(from_joint)
             } else if let (NodeRef::Joint(j), true) = (node_ref[arc.to], fv >= fe - eps) {
                 Owner::Joint(j)
@@ -404,6 +410,7 @@ impl Structure {
                     to,
                     ends: bone.ends,
                     level: bone.level,
+                    arc: bone.arc,
                 });
                 new_bones.push((id, start, end, matches!(bone.to, NodeRef::Joint(_))));
                 grafted += 1;
@@ -419,12 +426,18 @@ impl Structure {
                 if piece[seed as usize] != usize::MAX {
                     continue;
                 }
-                let id = if pieces == 0 { j } else { self.joints.len() + pieces - 1 };
+                let id = if pieces == 0 {
+                    j
+                } else {
+                    self.joints.len() + pieces - 1
+                };
                 let mut stack = vec![seed];
                 piece[seed as usize] = id;
                 while let Some(v) = stack.pop() {
                     for &u in &nbrs[offsets[v as usize]..offsets[v as usize + 1]] {
-                        if piece[u as usize] == usize::MAX && self.owner[u as usize] == Owner::Joint(j) {
+                        if piece[u as usize] == usize::MAX
+                            && self.owner[u as usize] == Owner::Joint(j)
+                        {
                             piece[u as usize] = id;
                             stack.push(u);
                         }
@@ -478,7 +491,10 @@ impl Structure {
                                 }
                             }
                         }
-                        count.into_iter().max_by_key(|&(p, c)| (c, std::cmp::Reverse(p))).map(|x| x.0)
+                        count
+                            .into_iter()
+                            .max_by_key(|&(p, c)| (c, std::cmp::Reverse(p)))
+                            .map(|x| x.0)
                     };
                     let best = touches(self);
                     if let Some(p) = best {
@@ -496,7 +512,6 @@ impl Structure {
         grafted
     }
 }
-
 
 /// Skeleton, segmentation and what produced them.
 #[derive(Clone, Debug)]
@@ -535,7 +550,11 @@ pub fn analyse(
         used += 1;
     }
     let face_labels = segment(mesh, &s);
-    let segments = face_labels.iter().map(|&l| l as usize + 1).max().unwrap_or(0);
+    let segments = face_labels
+        .iter()
+        .map(|&l| l as usize + 1)
+        .max()
+        .unwrap_or(0);
     let skeleton = assemble(mesh, &s, &levels[..used], weights, samples);
     Ok(Analysis {
         skeleton,
@@ -608,19 +627,74 @@ fn assemble(
             vertices: vec![v],
         });
     }
+    // The part of joint j that came from bone b's own arc (its joint area J_s or J_e).
+    let joint_part = |b: usize, j: usize| -> Vec<u32> {
+        let bone = &s.bones[b];
+        let level = &levels[bone.level.min(levels.len() - 1)];
+        joint_vertices[j]
+            .iter()
+            .copied()
+            .filter(|&v| level.graph.vertex_arc[v as usize] == bone.arc as u32)
+            .collect()
+    };
+    // One parent and several children: the centre moves to the parent's joint area.
+    for (j, node) in nodes.iter_mut().enumerate().take(nj) {
+        let parents: Vec<usize> = (0..s.bones.len())
+            .filter(|&b| s.bones[b].to == NodeRef::Joint(j))
+            .collect();
+        let children = (0..s.bones.len())
+            .filter(|&b| s.bones[b].from == NodeRef::Joint(j))
+            .count();
+        if parents.len() == 1 && children >= 2 {
+            let part = joint_part(parents[0], j);
+            if !part.is_empty() {
+                node.position = centroid(mesh, &part, weights);
+            }
+        }
+    }
     let mut bones: Vec<SkeletonBone> = s
         .bones
         .iter()
         .enumerate()
         .map(|(b, bone)| {
             let (from, to) = (node_of(bone.from), node_of(bone.to));
-            let values = &levels[bone.level.min(levels.len() - 1)].values;
-            let mut verts = bone_vertices[b].clone();
-            verts.sort_by(|&x, &y| values[x as usize].total_cmp(&values[y as usize]));
+            let level = &levels[bone.level.min(levels.len() - 1)];
+            let values = &level.values;
+            let sorted = |mut v: Vec<u32>| {
+                v.sort_by(|&x, &y| values[x as usize].total_cmp(&values[y as usize]));
+                v
+            };
+            let bands = |v: &[u32], count: usize| -> Vec<(f64, [f64; 3])> {
+                let per = v.len().div_ceil(count.max(1)).max(1);
+                v.chunks(per)
+                    .map(|band| {
+                        let f = band.iter().map(|&x| values[x as usize]).sum::<f64>()
+                            / band.len() as f64;
+                        (f, centroid(mesh, band, weights))
+                    })
+                    .collect()
+            };
+            let blend = |c: [f64; 3], centre: [f64; 3], w: f64| {
+                let w = w.clamp(0.0, 1.0);
+                [0, 1, 2].map(|d| w * c[d] + (1.0 - w) * centre[d])
+            };
+            let (fs, fe) = (values[bone.ends[0] as usize], values[bone.ends[1] as usize]);
+            let eps = level.epsilon.max(f64::MIN_POSITIVE);
             let mut polyline = vec![nodes[from].position];
-            let per = verts.len().div_ceil(samples.max(1)).max(1);
-            for band in verts.chunks(per) {
-                polyline.push(centroid(mesh, band, weights));
+            // Inside the joint areas the level-set centres are pulled towards the joint
+            // centre, fully at the critical point (§5.5).
+            if let NodeRef::Joint(j) = bone.from {
+                for (f, c) in bands(&sorted(joint_part(b, j)), samples / 2) {
+                    polyline.push(blend(c, nodes[from].position, (f - fs) / eps));
+                }
+            }
+            for (_, c) in bands(&sorted(bone_vertices[b].clone()), samples) {
+                polyline.push(c);
+            }
+            if let NodeRef::Joint(j) = bone.to {
+                for (f, c) in bands(&sorted(joint_part(b, j)), samples / 2) {
+                    polyline.push(blend(c, nodes[to].position, (fe - f) / eps));
+                }
             }
             polyline.push(nodes[to].position);
             SkeletonBone {
@@ -629,7 +703,7 @@ fn assemble(
                 to,
                 polyline,
                 vertices: bone_vertices[b].clone(),
-                t: levels[bone.level.min(levels.len() - 1)].t,
+                t: level.t,
             }
         })
         .collect();
