@@ -12,9 +12,13 @@
 //!   one joint is refused, so no handle is ever collapsed: the skeleton keeps the surface's
 //!   loops.
 //! - A joint that contains a maximum is an *improvement* joint: detail the scale t missed.
-//! - Refinement (§5.4) grafts a bone of the finer level onto an improvement joint when both
-//!   of its end points lie in that joint's area, splits the joint into its connected pieces
-//!   when the bone disconnects it, and never removes a coarse node.
+//! - Refinement (§5.4) grafts a bone of the finer level that ends at a tip (a bone between
+//!   two joints inside one joint area would only add a spurious loop) onto an improvement
+//!   joint when both of its end points lie in that joint's area — or its far end does and its near end lies
+//!   in a coarse bone incident to the joint (the finer ADF often moves a branching point
+//!   below the coarse joint; the paper's strict rule then grafts nothing) — taking the part
+//!   of the fine bone inside the joint, splits the joint into its connected pieces when the
+//!   bone disconnects it, and never removes a coarse node.
 //! - In the output skeleton a regular joint with exactly two bone ends (no branching) is
 //!   dissolved and its bones joined, so a plain ellipsoid is one bone.
 
@@ -376,13 +380,23 @@ impl Structure {
             }
             let mut new_bones = Vec::new();
             for (fb, bone) in fine_s.bones.iter().enumerate() {
-                if matches!(bone.from, NodeRef::Tip(_)) {
+                // Only bones that end at a tip carry the missed detail (a finger); a bone
+                // between two joints inside one joint area would only add a spurious loop.
+                if !matches!(bone.to, NodeRef::Tip(_)) {
                     continue;
                 }
                 let [start, end] = bone.ends;
-                if self.owner[start as usize] != Owner::Joint(j)
-                    || self.owner[end as usize] != Owner::Joint(j)
-                {
+                // The far end must lie in the joint; the near end in it too, or in a bone
+                // incident to it (a finer ADF often moves the branching point down into
+                // the coarse bone).
+                let near_ok = match self.owner[start as usize] {
+                    Owner::Joint(o) => o == j,
+                    Owner::Bone(cb) => {
+                        self.bones[cb].from == NodeRef::Joint(j)
+                            || self.bones[cb].to == NodeRef::Joint(j)
+                    }
+                };
+                if self.owner[end as usize] != Owner::Joint(j) || !near_ok {
                     continue;
                 }
                 let area: Vec<u32> = (0..fine_s.owner.len() as u32)

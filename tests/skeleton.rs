@@ -214,14 +214,29 @@ fn lion_poses_structure() {
         );
         structures.push(key);
     }
-    let majority = structures
-        .iter()
-        .map(|k| structures.iter().filter(|x| *x == k).count())
-        .max()
-        .unwrap();
-    eprintln!("{majority} of 10 poses share the majority structure");
-    // Measured 4 of 10 with the defaults (the goal is 10): a regression guard, not a claim.
-    assert!(majority >= 4, "only {majority} of 10 poses agree");
+    // Structure = (nodes, bones) of the skeleton graph; the finer one also tells tips from
+    // improvement joints, which depends on a threshold and so on the pose.
+    let shapes: Vec<(usize, usize)> = structures.iter().map(|k| (k.0 + k.1, k.2)).collect();
+    let share = |v: &[(usize, usize)]| {
+        v.iter()
+            .map(|k| v.iter().filter(|x| *x == k).count())
+            .max()
+            .unwrap()
+    };
+    let detailed: Vec<(usize, usize)> = structures.iter().map(|k| (k.0 * 100 + k.1, k.2)).collect();
+    let (by_shape, by_kind) = (share(&shapes), share(&detailed));
+    eprintln!(
+        "{by_shape} of 10 poses share the majority (nodes, bones); {by_kind} of 10 also the tip count"
+    );
+    // Measured 8 of 10 and 4 of 10 with the defaults (the goal is 10): regression guards.
+    assert!(
+        by_shape >= 8,
+        "only {by_shape} of 10 poses share the skeleton's shape"
+    );
+    assert!(
+        by_kind >= 4,
+        "only {by_kind} of 10 poses share the detailed structure"
+    );
 }
 
 #[test]
