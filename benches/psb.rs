@@ -19,7 +19,21 @@ fn main() {
     println!("machine: {}", common::machine());
     let psb = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/psb");
     let categories = std::fs::read_to_string(psb.join("categories.tsv")).expect("categories.tsv");
-    let options = SkeletonOptions::default();
+    // `-- --t T --kappa K --levels L` to explore; the README's table uses the defaults.
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .map(|v| v.parse::<f64>().expect("a number"))
+    };
+    let d = SkeletonOptions::default();
+    let options = SkeletonOptions {
+        t: arg("--t").unwrap_or(d.t),
+        kappa: arg("--kappa").unwrap_or(d.kappa),
+        levels: arg("--levels").map(|l| l as usize).unwrap_or(d.levels),
+        ..d
+    };
     println!(
         "parameters: t = {}, kappa = {}, levels = {}, delta = {}, lumped mass, cpu backend",
         options.t,

@@ -279,3 +279,88 @@ fn gpu_backend_from_the_command_line() {
         assert!((a - b).abs() <= 1e-5 * b, "{a} vs {b}");
     }
 }
+
+#[test]
+fn skeleton_segment_and_evaluate_from_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let v = stdout_json(&adf(&[
+        "skeleton",
+        &spot(),
+        "--out",
+        &p("s.json"),
+        "--obj",
+        &p("s.obj"),
+        "--json",
+        "--quiet",
+    ]));
+    assert_eq!(
+        v["levels"].as_array().unwrap().len(),
+        v["epsilons"].as_array().unwrap().len()
+    );
+    let skel: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p("s.json")).unwrap()).unwrap();
+    let nodes = skel["nodes"].as_array().unwrap();
+    let bones = skel["bones"].as_array().unwrap();
+    assert!(!bones.is_empty());
+    assert_eq!(bones.len() as u64, v["bones"].as_u64().unwrap());
+    for n in nodes {
+        assert!(["joint", "improvement", "tip"].contains(&n["kind"].as_str().unwrap()));
+        assert_eq!(n["position"].as_array().unwrap().len(), 3);
+    }
+    for b in bones {
+        assert!(b["from"].as_u64().unwrap() < nodes.len() as u64);
+        assert!(b["polyline"].as_array().unwrap().len() >= 2);
+    }
+    let obj = std::fs::read_to_string(p("s.obj")).unwrap();
+    assert_eq!(
+        obj.lines().filter(|l| l.starts_with("l ")).count(),
+        bones.len()
+    );
+
+    let v = stdout_json(&adf(&[
+        "segment",
+        &spot(),
+        "--out",
+        &p("a.seg"),
+        "--ply",
+        &p("a.ply"),
+        "--json",
+        "--quiet",
+    ]));
+    let seg = std::fs::read_to_string(p("a.seg")).unwrap();
+    assert_eq!(seg.lines().count(), 5856, "one label per face");
+    let labels: std::collections::BTreeSet<u32> = seg.lines().map(|l| l.parse().unwrap()).collect();
+    assert_eq!(labels.len() as u64, v["segments"].as_u64().unwrap());
+    assert!(std::fs::read(p("a.ply")).unwrap().starts_with(b"ply\n"));
+
+    // Against itself: all scores zero.
+    let e = stdout_json(&adf(&[
+        "evaluate",
+        "--seg",
+        &p("a.seg"),
+        "--truth",
+        &p("a.seg"),
+        "--json",
+    ]));
+    assert_eq!(e["mean"]["rand_index_error"], 0.0);
+    assert_eq!(e["mean"]["gce"], 0.0);
+    // Wrong face count: exit 4; not a .seg: exit 3, naming the file.
+    std::fs::write(p("short.seg"), "0\n1\n").unwrap();
+    let o = adf(&["evaluate", "--seg", &p("a.seg"), "--truth", &p("short.seg")]);
+    assert_eq!(o.status.code(), Some(4));
+    std::fs::write(p("bad.seg"), "0\nleg\n").unwrap();
+    let o = adf(&["evaluate", "--seg", &p("bad.seg"), "--truth", &p("a.seg")]);
+    assert_eq!(o.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("bad.seg"));
+    // An open mesh: a clear refusal.
+    let o = adf(&[
+        "skeleton",
+        common::shared_mesh("flawed/alligator.obj")
+            .to_str()
+            .unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("closed manifold"));
+}
