@@ -37,6 +37,7 @@ pub mod operator;
 pub mod output;
 pub mod progress;
 pub mod reeb;
+pub mod render;
 pub mod skeleton;
 
 pub use error::{Error, Result};

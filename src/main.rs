@@ -7,6 +7,7 @@ use adf::mesh::{self, TriMesh};
 use adf::operator::{LaplaceBeltrami, MassKind};
 use adf::output;
 use adf::progress::Progress;
+use adf::render;
 use adf::skeleton::{self, Analysis, NodeKind, SkeletonOptions};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use serde_json::{Value, json};
@@ -111,6 +112,32 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
+    /// Render a picture (PNG): the ADF, an eigenvector or a segmentation, with the skeleton.
+    Render {
+        /// Mesh file (.obj, .off, .ply).
+        mesh: PathBuf,
+        /// Scale t of the ADF shown (when neither --eigenvector nor --segments is given).
+        #[arg(short, default_value_t = 1.0)]
+        t: f64,
+        /// Show eigenvector φ_I (blue–white–red) instead of the ADF.
+        #[arg(long)]
+        eigenvector: Option<usize>,
+        /// Show a segmentation (.seg, one label per face).
+        #[arg(long)]
+        segments: Option<PathBuf>,
+        /// Draw a skeleton (skel.json from `adf skeleton`).
+        #[arg(long)]
+        skeleton: Option<PathBuf>,
+        #[command(flatten)]
+        picture: PictureArgs,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        solver: SolverArgs,
+        #[command(flatten)]
+        common: Common,
+    },
     /// Run the whole pipeline on the shipped demo mesh (Keenan Crane's spot).
     Demo {
         /// Output folder.
@@ -130,6 +157,61 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+#[derive(Args, Clone)]
+struct PictureArgs {
+    /// Iso-curves of the field.
+    #[arg(long, default_value_t = 10)]
+    isolines: u32,
+    /// front, side, back, top, or AZ,EL in degrees.
+    #[arg(long, default_value = "front")]
+    view: String,
+    /// Picture size WxH in pixels.
+    #[arg(long, default_value = "800x600")]
+    size: String,
+    /// A 2×2 contact sheet of the front, side, back and top views.
+    #[arg(long)]
+    grid: bool,
+}
+
+impl PictureArgs {
+    fn options(&self, adapter: Option<String>) -> Result<render::RenderOptions> {
+        let bad = || Error::InvalidRequest(format!("--size must be WxH, got {:?}", self.size));
+        let (w, h) = self.size.split_once(['x', 'X']).ok_or_else(bad)?;
+        let mut o = render::RenderOptions {
+            width: w.trim().parse().map_err(|_| bad())?,
+            height: h.trim().parse().map_err(|_| bad())?,
+            isolines: self.isolines,
+            adapter,
+            ..Default::default()
+        };
+        o.set_view(&self.view)?;
+        Ok(o)
+    }
+
+    fn render(
+        &self,
+        mesh: &TriMesh,
+        colouring: &render::Colouring,
+        skeleton: Option<&skeleton::Skeleton>,
+        adapter: Option<String>,
+        out: &Path,
+    ) -> Result<()> {
+        let o = self.options(adapter)?;
+        let image = if self.grid {
+            let mut views = Vec::new();
+            for v in ["front", "side", "back", "top"] {
+                let mut ov = o.clone();
+                ov.set_view(v)?;
+                views.push(render::render(mesh, colouring, skeleton, &ov)?);
+            }
+            render::Image::grid(&views, 2)
+        } else {
+            render::render(mesh, colouring, skeleton, &o)?
+        };
+        render::write_png(out, &image)
+    }
 }
 
 #[derive(Args, Clone)]
@@ -346,6 +428,27 @@ fn run(cli: Cli) -> Result<()> {
             &common,
         ),
         Command::Evaluate { seg, truth, common } => evaluate_command(&seg, &truth, &common),
+        Command::Render {
+            mesh,
+            t,
+            eigenvector,
+            segments,
+            skeleton,
+            picture,
+            out,
+            solver,
+            common,
+        } => render_command(
+            &mesh,
+            t,
+            eigenvector,
+            segments.as_deref(),
+            skeleton.as_deref(),
+            &picture,
+            &out,
+            &solver,
+            &common,
+        ),
         Command::Demo { out, common } => demo(&out, &common),
         Command::Generate { shape, level, out } => {
             let m = match shape {
@@ -917,6 +1020,67 @@ fn evaluate_command(seg: &Path, truth: &[PathBuf], common: &Common) -> Result<()
             mean.gce,
             mean.lce
         );
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn render_command(
+    path: &Path,
+    t: f64,
+    eigenvector: Option<usize>,
+    segments: Option<&Path>,
+    skeleton_path: Option<&Path>,
+    picture: &PictureArgs,
+    out: &Path,
+    solver: &SolverArgs,
+    common: &Common,
+) -> Result<()> {
+    output::refuse_overwriting_input(out, &[path])?;
+    let mesh = mesh::load(path)?;
+    mesh.check_analysable()?;
+    let skel = skeleton_path.map(output::read_skeleton_json).transpose()?;
+    let progress = Progress::terminal(common.quiet);
+    let colouring = if let Some(seg) = segments {
+        let labels = output::read_seg(seg)?;
+        if labels.len() != mesh.num_faces() {
+            return Err(Error::InvalidRequest(format!(
+                "{}: {} labels for {} faces",
+                seg.display(),
+                labels.len(),
+                mesh.num_faces()
+            )));
+        }
+        render::Colouring::Segments(labels)
+    } else {
+        let op = LaplaceBeltrami::new(&mesh, solver.mass())?;
+        if let Some(i) = eigenvector {
+            let pairs = eigen::solve(&op, i + 1, solver.backend(), &solver.options()?, &progress)?;
+            render::Colouring::Signed(pairs.vectors.col(i).iter().copied().collect())
+        } else {
+            let pairs = field::solve_for_adf(
+                &op,
+                t,
+                &AdfOptions::default(),
+                solver.backend(),
+                &solver.options()?,
+                &progress,
+            )?;
+            render::Colouring::Field(field::adf(&pairs, t, &AdfOptions::default())?.values)
+        }
+    };
+    progress.finish();
+    picture.render(
+        &mesh,
+        &colouring,
+        skel.as_ref(),
+        solver.adapter.clone(),
+        out,
+    )?;
+    if common.json {
+        print_json(&json!({ "wrote": out.display().to_string() }));
+    } else {
+        println!("wrote {}", out.display());
     }
     Ok(())
 }

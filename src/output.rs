@@ -332,3 +332,26 @@ pub fn write_skeleton_obj(path: &Path, skeleton: &crate::skeleton::Skeleton) -> 
         Ok(())
     })
 }
+
+/// Reads a skeleton written by [`write_skeleton_json`], checking that bones join existing
+/// nodes.
+pub fn read_skeleton_json(path: &Path) -> Result<crate::skeleton::Skeleton> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let s: crate::skeleton::Skeleton = serde_json::from_slice(&bytes)
+        .map_err(|e| Error::parse(path, format!("not an adf skeleton: {e}")))?;
+    for b in &s.bones {
+        if b.from >= s.nodes.len() || b.to >= s.nodes.len() {
+            return Err(Error::parse(
+                path,
+                format!(
+                    "bone {} joins node {} or {}, but there are {} nodes",
+                    b.id,
+                    b.from,
+                    b.to,
+                    s.nodes.len()
+                ),
+            ));
+        }
+    }
+    Ok(s)
+}

@@ -25,7 +25,7 @@
 use crate::error::{Error, Result};
 use crate::mesh::TriMesh;
 use crate::reeb::{CriticalKind, ReebGraph, reeb_graph};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Parameters of the skeleton.
 #[derive(Clone, Debug, Serialize)]
@@ -62,7 +62,7 @@ impl SkeletonOptions {
 }
 
 /// What a skeleton node is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum NodeKind {
     /// A branching (or end) joint.
@@ -74,7 +74,7 @@ pub enum NodeKind {
 }
 
 /// A skeleton node.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SkeletonNode {
     /// Index in `nodes`.
     pub id: usize,
@@ -87,7 +87,7 @@ pub struct SkeletonNode {
 }
 
 /// A skeleton bone.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SkeletonBone {
     /// Index in `bones`.
     pub id: usize,
@@ -104,7 +104,7 @@ pub struct SkeletonBone {
 }
 
 /// The final skeleton.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Skeleton {
     /// Joints, improvement joints and tips.
     pub nodes: Vec<SkeletonNode>,
@@ -678,15 +678,28 @@ fn assemble(
                 v.sort_by(|&x, &y| values[x as usize].total_cmp(&values[y as usize]));
                 v
             };
+            // Centres of the level sets (length-weighted centroids of the level-set
+            // segments in the faces of a region) at `count` values spread over the region.
             let bands = |v: &[u32], count: usize| -> Vec<(f64, [f64; 3])> {
-                let per = v.len().div_ceil(count.max(1)).max(1);
-                v.chunks(per)
-                    .map(|band| {
-                        let f = band.iter().map(|&x| values[x as usize]).sum::<f64>()
-                            / band.len() as f64;
-                        (f, centroid(mesh, band, weights))
-                    })
-                    .collect()
+                if v.is_empty() {
+                    return Vec::new();
+                }
+                let (lo, hi) = (values[v[0] as usize], values[v[v.len() - 1] as usize]);
+                let inside: std::collections::HashSet<u32> = v.iter().copied().collect();
+                let faces: Vec<&[u32; 3]> = vertex_faces_of(mesh, &inside);
+                let count = count.max(1);
+                let mut out = Vec::new();
+                for k in 0..count {
+                    let y = lo + (hi - lo) * (k as f64 + 0.5) / count as f64;
+                    if let Some(c) = level_set_centre(mesh, values, &faces, y) {
+                        out.push((y, c));
+                    }
+                }
+                if out.is_empty() {
+                    let f = values[v[v.len() / 2] as usize];
+                    out.push((f, centroid(mesh, v, weights)));
+                }
+                out
             };
             let blend = |c: [f64; 3], centre: [f64; 3], w: f64| {
                 let w = w.clamp(0.0, 1.0);
@@ -889,4 +902,46 @@ pub fn skeletonize(
         levels.push(Level::new(mesh, t, field.values, mu, options.kappa)?);
     }
     analyse(mesh, &levels, &weights, options.samples)
+}
+
+/// Faces with at least two vertices in a region.
+fn vertex_faces_of<'m>(
+    mesh: &'m TriMesh,
+    inside: &std::collections::HashSet<u32>,
+) -> Vec<&'m [u32; 3]> {
+    mesh.faces
+        .iter()
+        .filter(|f| f.iter().filter(|v| inside.contains(v)).count() >= 2)
+        .collect()
+}
+
+/// Length-weighted centroid of the level set `values = y` inside the given faces.
+fn level_set_centre(
+    mesh: &TriMesh,
+    values: &[f64],
+    faces: &[&[u32; 3]],
+    y: f64,
+) -> Option<[f64; 3]> {
+    let (mut c, mut total) = ([0.0; 3], 0.0);
+    for f in faces {
+        let mut pts = Vec::with_capacity(2);
+        for k in 0..3 {
+            let (a, b) = (f[k] as usize, f[(k + 1) % 3] as usize);
+            let (fa, fb) = (values[a], values[b]);
+            if (fa - y) * (fb - y) < 0.0 {
+                let s = (y - fa) / (fb - fa);
+                let (pa, pb) = (mesh.positions[a], mesh.positions[b]);
+                pts.push([0, 1, 2].map(|d| pa[d] + s * (pb[d] - pa[d])));
+            }
+        }
+        if let [p, q] = pts[..] {
+            let len =
+                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+            for d in 0..3 {
+                c[d] += len * 0.5 * (p[d] + q[d]);
+            }
+            total += len;
+        }
+    }
+    (total > 0.0).then(|| [c[0] / total, c[1] / total, c[2] / total])
 }

@@ -11,8 +11,9 @@ use common::gpu_or_skip;
 
 #[test]
 fn every_kernel_parses_and_validates_with_naga() {
-    let sources = kernel_sources();
+    let mut sources = kernel_sources();
     assert!(sources.len() >= 6);
+    sources.extend(adf::render::shader_sources());
     let dir = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/kernels")).unwrap();
     let on_disk = dir
         .filter_map(|e| e.ok())
@@ -33,8 +34,11 @@ fn every_kernel_parses_and_validates_with_naga() {
         .validate(&module)
         .unwrap_or_else(|e| panic!("{name}.wgsl does not validate: {e:?}"));
         assert!(
-            module.entry_points.iter().any(|e| e.name == "main"),
-            "{name}.wgsl has a main entry point"
+            module
+                .entry_points
+                .iter()
+                .any(|e| ["main", "vs_main", "fs_main"].contains(&e.name.as_str())),
+            "{name}.wgsl has an entry point"
         );
     }
 }

@@ -148,73 +148,80 @@ fn no_adapter(why: impl std::fmt::Display) -> Error {
     ))
 }
 
+/// Opens a headless device on the chosen adapter (`wanted` name substring, else `ADF_ADAPTER`,
+/// else the default high-performance adapter) with the adapter's own buffer limits.
+pub(crate) fn open_device(
+    wanted: Option<String>,
+) -> Result<(wgpu::Device, wgpu::Queue, AdapterInfo, wgpu::Limits)> {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+        backends: wgpu::Backends::PRIMARY,
+        ..wgpu::InstanceDescriptor::new_without_display_handle()
+    });
+    let wanted = wanted
+        .or_else(|| std::env::var("ADF_ADAPTER").ok())
+        .filter(|s| !s.is_empty());
+    let adapter = match &wanted {
+        Some(name) => {
+            let all = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::PRIMARY));
+            let names: Vec<String> = all.iter().map(|a| a.get_info().name).collect();
+            all.into_iter()
+                .find(|a| {
+                    a.get_info()
+                        .name
+                        .to_lowercase()
+                        .contains(&name.to_lowercase())
+                })
+                .ok_or_else(|| {
+                    no_adapter(format!(
+                        "none matches {name:?}; available: {}",
+                        if names.is_empty() {
+                            "none".to_string()
+                        } else {
+                            names.join(", ")
+                        }
+                    ))
+                })?
+        }
+        None => pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        }))
+        .map_err(no_adapter)?,
+    };
+    let ai = adapter.get_info();
+    let info = AdapterInfo {
+        name: ai.name.clone(),
+        backend: format!("{:?}", ai.backend),
+        driver: format!("{} {}", ai.driver, ai.driver_info)
+            .trim()
+            .to_string(),
+        device_type: format!("{:?}", ai.device_type),
+    };
+    let have = adapter.limits();
+    let mut limits = wgpu::Limits::default();
+    limits.max_storage_buffer_binding_size = have.max_storage_buffer_binding_size;
+    limits.max_buffer_size = have.max_buffer_size;
+    limits.max_storage_buffers_per_shader_stage = 8.max(
+        limits
+            .max_storage_buffers_per_shader_stage
+            .min(have.max_storage_buffers_per_shader_stage),
+    );
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("adf"),
+        required_features: wgpu::Features::empty(),
+        required_limits: limits.clone(),
+        ..Default::default()
+    }))
+    .map_err(|e| no_adapter(format!("{}: {e}", info.name)))?;
+    Ok((device, queue, info, limits))
+}
+
 impl GpuDevice {
     /// Opens an adapter and uploads the operator.
     pub fn new(op: &DeviceOperator, config: &GpuConfig) -> Result<Self> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-            backends: wgpu::Backends::PRIMARY,
-            ..wgpu::InstanceDescriptor::new_without_display_handle()
-        });
-        let wanted = config
-            .adapter
-            .clone()
-            .or_else(|| std::env::var("ADF_ADAPTER").ok())
-            .filter(|s| !s.is_empty());
-        let adapter = match &wanted {
-            Some(name) => {
-                let all = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::PRIMARY));
-                let names: Vec<String> = all.iter().map(|a| a.get_info().name).collect();
-                all.into_iter()
-                    .find(|a| {
-                        a.get_info()
-                            .name
-                            .to_lowercase()
-                            .contains(&name.to_lowercase())
-                    })
-                    .ok_or_else(|| {
-                        no_adapter(format!(
-                            "none matches {name:?}; available: {}",
-                            if names.is_empty() {
-                                "none".to_string()
-                            } else {
-                                names.join(", ")
-                            }
-                        ))
-                    })?
-            }
-            None => pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-                power_preference: wgpu::PowerPreference::HighPerformance,
-                force_fallback_adapter: false,
-                compatible_surface: None,
-                apply_limit_buckets: false,
-            }))
-            .map_err(no_adapter)?,
-        };
-        let ai = adapter.get_info();
-        let info = AdapterInfo {
-            name: ai.name.clone(),
-            backend: format!("{:?}", ai.backend),
-            driver: format!("{} {}", ai.driver, ai.driver_info)
-                .trim()
-                .to_string(),
-            device_type: format!("{:?}", ai.device_type),
-        };
-        let have = adapter.limits();
-        let mut limits = wgpu::Limits::default();
-        limits.max_storage_buffer_binding_size = have.max_storage_buffer_binding_size;
-        limits.max_buffer_size = have.max_buffer_size;
-        limits.max_storage_buffers_per_shader_stage = 8.max(
-            limits
-                .max_storage_buffers_per_shader_stage
-                .min(have.max_storage_buffers_per_shader_stage),
-        );
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("adf"),
-            required_features: wgpu::Features::empty(),
-            required_limits: limits.clone(),
-            ..Default::default()
-        }))
-        .map_err(|e| no_adapter(format!("{}: {e}", info.name)))?;
+        let (device, queue, info, limits) = open_device(config.adapter.clone())?;
         let error = Arc::new(Mutex::new(None::<String>));
         {
             let error = error.clone();
