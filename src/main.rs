@@ -62,6 +62,9 @@ enum Command {
         /// Output: FILE.npy (N or N×T, f64) or FILE.ply (mesh with one property per t).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Also render the first t's ADF to this PNG.
+        #[arg(long)]
+        png: Option<PathBuf>,
         #[command(flatten)]
         solver: SolverArgs,
         #[command(flatten)]
@@ -79,6 +82,9 @@ enum Command {
         /// Skeleton as OBJ polylines.
         #[arg(long)]
         obj: Option<PathBuf>,
+        /// Also render the skeleton over ADF_t to this PNG.
+        #[arg(long)]
+        png: Option<PathBuf>,
         #[command(flatten)]
         solver: SolverArgs,
         #[command(flatten)]
@@ -96,6 +102,9 @@ enum Command {
         /// The mesh with a per-face segment label and colour (PLY).
         #[arg(long)]
         ply: Option<PathBuf>,
+        /// Also render the segmentation (with the skeleton) to this PNG.
+        #[arg(long)]
+        png: Option<PathBuf>,
         #[command(flatten)]
         solver: SolverArgs,
         #[command(flatten)]
@@ -394,21 +403,30 @@ fn run(cli: Cli) -> Result<()> {
             t,
             delta,
             out,
+            png,
             solver,
             common,
-        } => field_command(&mesh, &t, delta, out.as_deref(), &solver, &common),
+        } => field_command(
+            &mesh,
+            &t,
+            delta,
+            out.as_deref(),
+            png.as_deref(),
+            &solver,
+            &common,
+        ),
         Command::Skeleton {
             mesh,
             skel,
             out,
             obj,
+            png,
             solver,
             common,
         } => skeleton_command(
             &mesh,
             &skel,
-            out.as_deref(),
-            obj.as_deref(),
+            [out.as_deref(), obj.as_deref(), png.as_deref()],
             &solver,
             &common,
         ),
@@ -417,13 +435,13 @@ fn run(cli: Cli) -> Result<()> {
             skel,
             out,
             ply,
+            png,
             solver,
             common,
         } => segment_command(
             &mesh,
             &skel,
-            out.as_deref(),
-            ply.as_deref(),
+            [out.as_deref(), ply.as_deref(), png.as_deref()],
             &solver,
             &common,
         ),
@@ -744,15 +762,23 @@ fn field_command(
     ts: &[f64],
     delta: f64,
     out: Option<&Path>,
+    png: Option<&Path>,
     solver: &SolverArgs,
     common: &Common,
 ) -> Result<()> {
+    if let Some(o) = png {
+        output::refuse_overwriting_input(o, &[path])?;
+    }
     let p = prepare(path, solver.mass())?;
     let progress = Progress::terminal(common.quiet);
     let r = compute_fields(&p, ts, delta, solver, &progress)?;
     progress.finish();
     if let Some(out) = out {
         write_fields(out, path, &p, &r.fields)?;
+    }
+    if let Some(o) = png {
+        let colouring = render::Colouring::Field(r.fields[0].values.clone());
+        default_picture().render(&p.mesh, &colouring, None, solver.adapter.clone(), o)?;
     }
     if common.json {
         print_json(&r.json);
@@ -811,11 +837,51 @@ fn demo(out: &Path, common: &Common) -> Result<()> {
     })?;
     write_fields(&out.join("adf.ply"), &mesh_path, &p, &r.fields)?;
     write_fields(&out.join("adf.npy"), &mesh_path, &p, &r.fields)?;
+    // Skeleton and segmentation (§5) from the same eigenpairs (they reach t = 1/32).
+    let options = SkeletonOptions::default();
+    let analysis =
+        skeleton::skeletonize(&p.mesh, &p.op, &r.pairs, &options, &AdfOptions::default())?;
+    output::write_skeleton_json(&out.join("skeleton.json"), &analysis.skeleton)?;
+    output::write_skeleton_obj(&out.join("skeleton.obj"), &analysis.skeleton)?;
+    output::write_seg(&out.join("segments.seg"), &analysis.face_labels)?;
+    output::write_ply_with_face_labels(&out.join("segments.ply"), &p.mesh, &analysis.face_labels)?;
+    let mut outputs = vec![
+        "spot.obj",
+        "evals.npy",
+        "evecs.npy",
+        "adf.npy",
+        "adf.ply",
+        "skeleton.json",
+        "skeleton.obj",
+        "segments.seg",
+        "segments.ply",
+        "summary.json",
+    ];
+    // Pictures, where a GPU adapter (or lavapipe) exists; the rest of the demo does not need one.
+    let pictures = demo_pictures(out, &p.mesh, &r.fields, &analysis);
+    let pictures_note = match &pictures {
+        Ok(names) => {
+            outputs.extend(names.iter().copied());
+            "rendered".to_string()
+        }
+        Err(e) => {
+            eprintln!("adf demo: pictures skipped: {e}");
+            format!("skipped: {e}")
+        }
+    };
+    let s = &analysis.skeleton;
     let summary = json!({
         "mesh": "spot.obj (Keenan Crane, public domain)",
         "info": report,
         "field": r.json,
-        "outputs": ["spot.obj", "evals.npy", "evecs.npy", "adf.npy", "adf.ply", "summary.json"],
+        "skeleton": {
+            "levels": s.levels,
+            "nodes": { "joint": s.count(NodeKind::Joint), "improvement": s.count(NodeKind::Improvement), "tip": s.count(NodeKind::Tip) },
+            "bones": s.bones.len(),
+            "segments": analysis.segments,
+        },
+        "pictures": pictures_note,
+        "outputs": outputs,
         "seconds_total": start.elapsed().as_secs_f64(),
     });
     output::write_atomic(&out.join("summary.json"), |w| {
@@ -832,17 +898,72 @@ fn demo(out: &Path, common: &Common) -> Result<()> {
             start.elapsed().as_secs_f64()
         );
         println!(
-            "  outputs in {}/: evals.npy evecs.npy adf.npy adf.ply summary.json",
-            out.display()
+            "  skeleton: {} bones, {} segments; outputs in {}/: {}",
+            analysis.skeleton.bones.len(),
+            analysis.segments,
+            out.display(),
+            summary["outputs"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_str().unwrap())
+                .collect::<Vec<_>>()
+                .join(" ")
         );
     }
     Ok(())
 }
 
+/// The demo's pictures: the ADF at each t, the skeleton over ADF_1, the segmentation.
+fn demo_pictures(
+    out: &Path,
+    mesh: &TriMesh,
+    fields: &[field::AdfField],
+    analysis: &Analysis,
+) -> Result<Vec<&'static str>> {
+    let mut o = render::RenderOptions {
+        width: 640,
+        height: 480,
+        ..Default::default()
+    };
+    o.set_view("60,20")?;
+    let names = ["adf_t2.png", "adf_t0.5.png", "adf_t1_32.png"];
+    for (f, name) in fields.iter().zip(names) {
+        let img = render::render(mesh, &render::Colouring::Field(f.values.clone()), None, &o)?;
+        render::write_png(&out.join(name), &img)?;
+    }
+    let skel = &analysis.skeleton;
+    let plain = render::render(mesh, &render::Colouring::Plain, Some(skel), &o)?;
+    render::write_png(&out.join("skeleton.png"), &plain)?;
+    let seg = render::render(
+        mesh,
+        &render::Colouring::Segments(analysis.face_labels.clone()),
+        Some(skel),
+        &o,
+    )?;
+    render::write_png(&out.join("segments.png"), &seg)?;
+    Ok(names
+        .into_iter()
+        .chain(["skeleton.png", "segments.png"])
+        .collect())
+}
+
 struct SkeletonRun {
     p: Prepared,
     analysis: Analysis,
+    /// ADF at the coarsest t (what `--png` shows under the skeleton).
+    coarse_adf: Vec<f64>,
     json: Value,
+}
+
+/// Picture settings of the `--png` shortcuts: `adf render`'s defaults.
+fn default_picture() -> PictureArgs {
+    PictureArgs {
+        isolines: 10,
+        view: "front".into(),
+        size: "800x600".into(),
+        grid: false,
+    }
 }
 
 fn run_skeleton(
@@ -892,21 +1013,37 @@ fn run_skeleton(
         "segments": analysis.segments,
         "seconds": { "operator": p.operator_seconds, "eigen": solve_seconds, "skeleton": t1.elapsed().as_secs_f64(), "total": start.elapsed().as_secs_f64() },
     });
-    Ok(SkeletonRun { p, analysis, json })
+    let coarse_adf = field::adf(&pairs, options.t, &AdfOptions::default())?.values;
+    Ok(SkeletonRun {
+        p,
+        analysis,
+        coarse_adf,
+        json,
+    })
 }
 
 fn skeleton_command(
     path: &Path,
     args: &SkeletonArgs,
-    out: Option<&Path>,
-    obj: Option<&Path>,
+    outputs: [Option<&Path>; 3],
     solver: &SolverArgs,
     common: &Common,
 ) -> Result<()> {
-    for o in [out, obj].into_iter().flatten() {
+    let [out, obj, png] = outputs;
+    for o in outputs.into_iter().flatten() {
         output::refuse_overwriting_input(o, &[path])?;
     }
     let r = run_skeleton(path, args, solver, common)?;
+    if let Some(o) = png {
+        let colouring = render::Colouring::Field(r.coarse_adf.clone());
+        default_picture().render(
+            &r.p.mesh,
+            &colouring,
+            Some(&r.analysis.skeleton),
+            solver.adapter.clone(),
+            o,
+        )?;
+    }
     if let Some(o) = out {
         output::write_skeleton_json(o, &r.analysis.skeleton)?;
     }
@@ -935,15 +1072,25 @@ fn skeleton_command(
 fn segment_command(
     path: &Path,
     args: &SkeletonArgs,
-    out: Option<&Path>,
-    ply: Option<&Path>,
+    outputs: [Option<&Path>; 3],
     solver: &SolverArgs,
     common: &Common,
 ) -> Result<()> {
-    for o in [out, ply].into_iter().flatten() {
+    let [out, ply, png] = outputs;
+    for o in outputs.into_iter().flatten() {
         output::refuse_overwriting_input(o, &[path])?;
     }
     let r = run_skeleton(path, args, solver, common)?;
+    if let Some(o) = png {
+        let colouring = render::Colouring::Segments(r.analysis.face_labels.clone());
+        default_picture().render(
+            &r.p.mesh,
+            &colouring,
+            Some(&r.analysis.skeleton),
+            solver.adapter.clone(),
+            o,
+        )?;
+    }
     if let Some(o) = out {
         output::write_seg(o, &r.analysis.face_labels)?;
     }

@@ -744,7 +744,7 @@ fn legend(img: &mut Image, mode: f32, range: (f64, f64)) {
         img.put(x0 + x, y0 - 1, [20, 20, 20]);
         img.put(x0 + x, y0 + bh, [20, 20, 20]);
     }
-    let fmt = |v: f64| format!("{v:.2e}").replace("e0", "e").replace("e-0", "e-");
+    let fmt = |v: f64| format!("{v:.2e}");
     text(img, x0 - 10 * scale, y0 - 8 * scale, &fmt(range.1), scale);
     text(
         img,

@@ -364,3 +364,101 @@ fn skeleton_segment_and_evaluate_from_the_command_line() {
     assert_eq!(o.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&o.stderr).contains("closed manifold"));
 }
+
+#[test]
+fn render_and_png_shortcuts() {
+    if !common::gpu_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let png = |f: &str| {
+        let bytes = std::fs::read(p(f)).unwrap();
+        assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{f} is a PNG");
+        // IHDR width and height.
+        (
+            u32::from_be_bytes(bytes[16..20].try_into().unwrap()),
+            u32::from_be_bytes(bytes[20..24].try_into().unwrap()),
+        )
+    };
+    let ok = |args: &[&str]| {
+        let o = adf(args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    ok(&[
+        "render",
+        &spot(),
+        "-t",
+        "0.5",
+        "--size",
+        "320x200",
+        "--out",
+        &p("a.png"),
+        "--quiet",
+    ]);
+    assert_eq!(png("a.png"), (320, 200));
+    ok(&[
+        "render",
+        &spot(),
+        "--eigenvector",
+        "3",
+        "--view",
+        "30,10",
+        "--size",
+        "160x120",
+        "--grid",
+        "--out",
+        &p("g.png"),
+        "--quiet",
+    ]);
+    assert_eq!(png("g.png"), (320, 240), "2×2 contact sheet");
+    ok(&[
+        "skeleton",
+        &spot(),
+        "--out",
+        &p("s.json"),
+        "--png",
+        &p("s.png"),
+        "--quiet",
+    ]);
+    ok(&[
+        "segment",
+        &spot(),
+        "--out",
+        &p("l.seg"),
+        "--png",
+        &p("l.png"),
+        "--quiet",
+    ]);
+    ok(&["field", &spot(), "-t", "1", "--png", &p("f.png"), "--quiet"]);
+    for f in ["s.png", "l.png", "f.png"] {
+        assert_eq!(png(f), (800, 600));
+    }
+    ok(&[
+        "render",
+        &spot(),
+        "--segments",
+        &p("l.seg"),
+        "--skeleton",
+        &p("s.json"),
+        "--out",
+        &p("r.png"),
+        "--quiet",
+    ]);
+    // Bad requests: exit 4 with a message.
+    let o = adf(&["render", &spot(), "--size", "big", "--out", &p("x.png")]);
+    assert_eq!(o.status.code(), Some(4));
+    let o = adf(&[
+        "render",
+        &spot(),
+        "--view",
+        "sideways",
+        "--out",
+        &p("x.png"),
+    ]);
+    assert_eq!(o.status.code(), Some(4));
+    assert!(
+        !dir.path().join("x.png").exists(),
+        "nothing written on error"
+    );
+}
