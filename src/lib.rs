@@ -1,18 +1,32 @@
 //! # adf — spectral shape analysis with the Auto Diffusion Function
 //!
 //! An implementation of Gębal, Bærentzen, Aanæs and Larsen, *Shape Analysis Using the Auto
-//! Diffusion Function* (SGP 2009). Data flows one way through one module per stage:
+//! Diffusion Function* (SGP 2009). Data flows one way through one module per stage, each with
+//! one obvious call:
 //!
-//! 1. [`mesh`]: read OBJ/OFF/PLY (or generate), measure topology, validate;
-//! 2. [`operator`]: cotangent stiffness `L` and mass `M` (lumped or FEM);
-//! 3. [`eigen`]: the lowest k pairs of `L φ = λ M φ`, M-orthonormal, residual-checked;
-//! 4. [`field`]: `ADF_t(x) = Σ_{i≥1} exp(−tλ_i/λ₁) φ_i(x)²` and its feature points;
-//! 5. [`output`]: `.npy` arrays and PLY meshes with per-vertex values.
+//! 1. [`mesh`]: [`mesh::load`] (OBJ/OFF/PLY) or a generator; [`mesh::TriMesh::report`] for
+//!    topology, [`mesh::TriMesh::check_analysable`] to validate;
+//! 2. [`operator`]: [`operator::LaplaceBeltrami::new`] — cotangent stiffness `L`, mass `M`;
+//! 3. [`eigen`]: [`eigen::solve`] with a [`eigen::Backend`] — the lowest k pairs of
+//!    `L φ = λ M φ`, M-orthonormal, each with its f64 residual;
+//! 4. [`field`]: [`field::solve_for_adf`] (as many pairs as t needs) and [`field::adf`];
+//! 5. [`reeb`]: [`reeb::reeb_graph`] of any per-vertex function on a closed surface;
+//! 6. [`skeleton`]: [`skeleton::skeletonize`] — joints, bones, hierarchy, skeleton and
+//!    segmentation (§5); [`evaluate::compare`] scores a segmentation against a reference;
+//! 7. [`output`] (`.npy`, PLY, `.seg`, skeleton JSON/OBJ) and [`render`] (PNG pictures);
+//! 8. [`batch`]: the pipeline over many meshes, resumable and shardable.
 //!
 //! Conventions: `L` is positive semi-definite (`L_ii = Σ_j w_ij`, `L_ij = −w_ij`,
 //! `w_ij = ½(cot α + cot β)`), so eigenvalues are ≥ 0 and the unit sphere's approach
-//! l(l+1); eigenvectors satisfy φᵀMφ = I, so φ² scales as 1/area and ADF·area is
-//! scale-invariant.
+//! l(l+1); `M` is lumped (barycentric) by default, or the consistent FEM mass; eigenvectors
+//! satisfy φᵀMφ = I, so φ² scales as 1/area and ADF·area is scale-invariant;
+//! `ADF_t = Σ_{i≥1} e^{−tλ_i/λ₁} φ_i²` over the pairs whose weight is ≥ δ = 0.01.
+//!
+//! Backends: [`eigen::Backend::Cpu`] (shift-invert block Lanczos on a sparse Cholesky
+//! factor, f64, residuals to 1e-8) is the default and the fastest on a CPU;
+//! [`eigen::Backend::Gpu`] (Chebyshev-filtered subspace iteration in WGSL on wgpu, f32 with
+//! mixed-precision refinement, residuals ≈ 1e-5) where a GPU is at hand; nothing after the
+//! eigen stage knows which ran. Every error is an [`Error`] with an exit code.
 //!
 //! ```
 //! use adf::{mesh, operator::{LaplaceBeltrami, MassKind}, eigen, field, progress::Progress};
@@ -28,6 +42,7 @@
 // `!(x > 0.0)` is used on purpose: it is also true for NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod batch;
 pub mod eigen;
 pub mod error;
 pub mod evaluate;

@@ -121,6 +121,32 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
+    /// Run the pipeline over many meshes: resumable, shardable, one folder per mesh.
+    Batch {
+        /// Meshes (or use --list).
+        meshes: Vec<PathBuf>,
+        /// File with one mesh path per line (# comments; relative to the list's folder).
+        #[arg(long)]
+        list: Option<PathBuf>,
+        /// Output folder: OUT/<mesh name>/…, OUT/log.jsonl.
+        #[arg(long)]
+        out: PathBuf,
+        /// Steps: field, skeleton, segment, render (comma-separated).
+        #[arg(long, default_value = "field,skeleton,segment")]
+        steps: String,
+        #[command(flatten)]
+        skel: SkeletonArgs,
+        /// Meshes processed at once (each solve then gets cores / jobs threads).
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// Take a deterministic 1/N of the list: I/N (1-based), e.g. $SLURM_ARRAY_TASK_ID/N.
+        #[arg(long, default_value = "1/1")]
+        shard: String,
+        #[command(flatten)]
+        solver: SolverArgs,
+        #[command(flatten)]
+        common: Common,
+    },
     /// Render a picture (PNG): the ADF, an eigenvector or a segmentation, with the skeleton.
     Render {
         /// Mesh file (.obj, .off, .ply).
@@ -446,6 +472,27 @@ fn run(cli: Cli) -> Result<()> {
             &common,
         ),
         Command::Evaluate { seg, truth, common } => evaluate_command(&seg, &truth, &common),
+        Command::Batch {
+            meshes,
+            list,
+            out,
+            steps,
+            skel,
+            jobs,
+            shard,
+            solver,
+            common,
+        } => batch_command(
+            meshes,
+            list.as_deref(),
+            &out,
+            &steps,
+            &skel,
+            jobs,
+            &shard,
+            &solver,
+            &common,
+        ),
         Command::Render {
             mesh,
             t,
@@ -1228,6 +1275,80 @@ fn render_command(
         print_json(&json!({ "wrote": out.display().to_string() }));
     } else {
         println!("wrote {}", out.display());
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn batch_command(
+    mut meshes: Vec<PathBuf>,
+    list: Option<&Path>,
+    out: &Path,
+    steps: &str,
+    skel: &SkeletonArgs,
+    jobs: usize,
+    shard: &str,
+    solver: &SolverArgs,
+    common: &Common,
+) -> Result<()> {
+    if let Some(l) = list {
+        meshes.extend(adf::batch::read_list(l)?);
+    }
+    if meshes.is_empty() {
+        return Err(Error::InvalidRequest(
+            "no meshes: give paths or --list FILE".into(),
+        ));
+    }
+    let options = adf::batch::BatchOptions {
+        out: out.to_path_buf(),
+        steps: adf::batch::Step::parse_list(steps)?,
+        ts: vec![skel.t],
+        skeleton: skel.options()?,
+        backend: solver.backend(),
+        eigen: solver.options()?,
+        jobs: jobs.max(1),
+        shard: adf::batch::parse_shard(shard)?,
+    };
+    let bar = if common.quiet || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(0);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "batch [{elapsed_precise}] {wide_bar} {pos}/{len} meshes, ETA {eta}",
+            )
+            .unwrap(),
+        );
+        b
+    };
+    let start = Instant::now();
+    let summary = adf::batch::run(&meshes, &options, &bar)?;
+    bar.finish_and_clear();
+    let v = json!({
+        "assigned": summary.assigned,
+        "ok": summary.ok,
+        "skipped": summary.skipped,
+        "failed": summary.failed,
+        "log": out.join("log.jsonl").display().to_string(),
+        "seconds": start.elapsed().as_secs_f64(),
+    });
+    if common.json {
+        print_json(&v);
+    } else {
+        println!(
+            "batch: {} meshes in this shard: {} done, {} already complete, {} failed (see {})",
+            summary.assigned,
+            summary.ok,
+            summary.skipped,
+            summary.failed,
+            out.join("log.jsonl").display()
+        );
+    }
+    if summary.failed > 0 {
+        return Err(Error::Numerical(format!(
+            "{} of {} meshes failed; the others are complete (see the log)",
+            summary.failed, summary.assigned
+        )));
     }
     Ok(())
 }

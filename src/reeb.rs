@@ -12,6 +12,15 @@
 //! this is what finds loops on surfaces of genus > 0, where a split and a merge of the same
 //! cycle cannot be told apart locally. Cost: O(n log n) for the order plus the lengths of the
 //! level-set cycles through critical points. Every vertex and triangle gets its arc.
+//!
+//! ```
+//! // Height on a torus: a minimum, two saddles, a maximum and one loop (genus 1).
+//! let torus = adf::mesh::torus(1.0, 0.35, 40, 16);
+//! let x: Vec<f64> = torus.positions.iter().map(|p| p[0]).collect();
+//! let g = adf::reeb::reeb_graph(&torus, &x).unwrap();
+//! assert_eq!((g.nodes.len(), g.arcs.len(), g.loops()), (4, 4, 1));
+//! assert_eq!(g.morse_sum(), 0); // the Euler characteristic of a torus
+//! ```
 
 use crate::error::{Error, Result};
 use crate::mesh::TriMesh;

@@ -5,6 +5,17 @@
 //! Colours: viridis for the ADF, blue–white–red (symmetric about 0) for eigenvectors, distinct
 //! golden-angle hues for segments; bones thick yellow, improvement joints red, joints blue,
 //! tips yellow (the paper's colours). The camera frames the bounding box.
+//!
+//! ```
+//! use adf::render::{self, Colouring, RenderOptions};
+//! let s = adf::mesh::icosphere(3);
+//! let z: Vec<f64> = s.positions.iter().map(|p| p[2]).collect();
+//! match render::render(&s, &Colouring::Field(z), None, &RenderOptions::default()) {
+//!     Ok(img) => assert_eq!(img.rgba.len(), (4 * img.width * img.height) as usize),
+//!     Err(adf::Error::Device(_)) => {} // no GPU adapter on this machine
+//!     Err(e) => panic!("{e}"),
+//! }
+//! ```
 
 use crate::error::{Error, Result};
 use crate::mesh::TriMesh;

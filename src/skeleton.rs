@@ -21,6 +21,20 @@
 //!   bone disconnects it, and never removes a coarse node.
 //! - In the output skeleton a regular joint with exactly two bone ends (no branching) is
 //!   dissolved and its bones joined, so a plain ellipsoid is one bone.
+//!
+//! ```
+//! use adf::{field, operator::{LaplaceBeltrami, MassKind}, skeleton::{self, SkeletonOptions}};
+//! let mut ellipsoid = adf::mesh::icosphere(3);
+//! ellipsoid.positions.iter_mut().for_each(|p| p[0] *= 2.5);
+//! let op = LaplaceBeltrami::new(&ellipsoid, MassKind::Lumped).unwrap();
+//! let options = SkeletonOptions::default();
+//! let t_min = *options.level_ts().last().unwrap();
+//! let pairs = field::solve_for_adf(&op, t_min, &Default::default(), adf::eigen::Backend::Cpu,
+//!     &Default::default(), &adf::progress::Progress::hidden()).unwrap();
+//! let a = skeleton::skeletonize(&ellipsoid, &op, &pairs, &options, &Default::default()).unwrap();
+//! assert_eq!(a.skeleton.bones.len(), 1);
+//! assert_eq!(a.face_labels.len(), ellipsoid.num_faces());
+//! ```
 
 use crate::error::{Error, Result};
 use crate::mesh::TriMesh;

@@ -1,0 +1,186 @@
+//! `adf batch`: good meshes complete, broken ones are logged and do not stop the others, a
+//! rerun does no work, a killed run resumes, and shards cover the list exactly once.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn adf() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_adf"))
+}
+
+/// Ten small closed meshes, a file that is not a mesh and an open mesh (no skeleton).
+fn dataset(dir: &Path) -> PathBuf {
+    let mut names = Vec::new();
+    for (k, m) in [
+        adf::mesh::icosphere(2),
+        adf::mesh::icosphere(3),
+        adf::mesh::torus(1.0, 0.4, 24, 10),
+        adf::mesh::torus(1.0, 0.3, 30, 12),
+    ]
+    .into_iter()
+    .cycle()
+    .take(10)
+    .enumerate()
+    {
+        let mut m = m;
+        for p in &mut m.positions {
+            p[0] *= 1.0 + 0.1 * k as f64; // ten different shapes
+        }
+        let name = format!("mesh{k:02}.obj");
+        adf::output::write_obj(&dir.join(&name), &m).unwrap();
+        names.push(name);
+    }
+    std::fs::write(
+        dir.join("broken.obj"),
+        "v 0 0 0\nf 1 2 3\nthis is not a mesh\n",
+    )
+    .unwrap();
+    names.insert(4, "broken.obj".into());
+    adf::output::write_obj(&dir.join("open.obj"), &adf::mesh::grid_square(6)).unwrap();
+    names.push("open.obj".into());
+    let list = dir.join("list.txt");
+    std::fs::write(&list, format!("# twelve meshes\n{}\n", names.join("\n"))).unwrap();
+    list
+}
+
+fn batch(list: &Path, out: &Path, extra: &[&str]) -> (Option<i32>, Value) {
+    let o = adf()
+        .args(["batch", "--list"])
+        .arg(list)
+        .arg("--out")
+        .arg(out)
+        .args([
+            "--steps",
+            "field,segment",
+            "--levels",
+            "2",
+            "--json",
+            "--quiet",
+        ])
+        .args(extra)
+        .output()
+        .unwrap();
+    let v = serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|_| panic!("batch JSON; stderr: {}", String::from_utf8_lossy(&o.stderr)));
+    (o.status.code(), v)
+}
+
+fn log(out: &Path) -> Vec<Value> {
+    std::fs::read_to_string(out.join("log.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+        .collect()
+}
+
+#[test]
+fn batch_runs_resumes_and_shards() {
+    let dir = tempfile::tempdir().unwrap();
+    let list = dataset(dir.path());
+    let out = dir.path().join("out");
+
+    let (code, v) = batch(&list, &out, &["--jobs", "2"]);
+    assert_eq!(
+        code,
+        Some(1),
+        "failures give a non-zero exit after all meshes ran"
+    );
+    assert_eq!(
+        (
+            v["assigned"].as_u64(),
+            v["ok"].as_u64(),
+            v["failed"].as_u64()
+        ),
+        (Some(12), Some(10), Some(2))
+    );
+    for k in 0..10 {
+        let d = out.join(format!("mesh{k:02}"));
+        for f in ["done.json", "adf.npy", "segments.seg"] {
+            assert!(d.join(f).exists(), "{} missing", d.join(f).display());
+        }
+    }
+    let lines = log(&out);
+    assert_eq!(lines.len(), 12);
+    let errors: Vec<&Value> = lines.iter().filter(|l| l["status"] == "error").collect();
+    assert_eq!(errors.len(), 2);
+    assert!(
+        errors
+            .iter()
+            .any(|e| e["error"].as_str().unwrap().contains("broken.obj"))
+    );
+    assert!(
+        errors
+            .iter()
+            .any(|e| e["error"].as_str().unwrap().contains("closed manifold"))
+    );
+
+    // A rerun does no work for the complete meshes.
+    let (_, v) = batch(&list, &out, &[]);
+    assert_eq!(
+        (
+            v["ok"].as_u64(),
+            v["skipped"].as_u64(),
+            v["failed"].as_u64()
+        ),
+        (Some(0), Some(10), Some(2))
+    );
+
+    // A half-written mesh (no done.json) is redone, and only it.
+    std::fs::remove_file(out.join("mesh03/done.json")).unwrap();
+    let (_, v) = batch(&list, &out, &[]);
+    assert_eq!(
+        (v["ok"].as_u64(), v["skipped"].as_u64()),
+        (Some(1), Some(9))
+    );
+
+    // Shards 1/2 and 2/2 cover the list exactly once.
+    let (a, b) = (dir.path().join("s1"), dir.path().join("s2"));
+    batch(&list, &a, &["--shard", "1/2"]);
+    batch(&list, &b, &["--shard", "2/2"]);
+    let mut seen: Vec<u64> = log(&a)
+        .iter()
+        .chain(log(&b).iter())
+        .map(|l| l["index"].as_u64().unwrap())
+        .collect();
+    seen.sort();
+    assert_eq!(seen, (0..12).collect::<Vec<u64>>());
+}
+
+#[test]
+fn a_killed_batch_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let list = dataset(dir.path());
+    let out = dir.path().join("out");
+    let mut child = adf()
+        .args(["batch", "--list"])
+        .arg(&list)
+        .arg("--out")
+        .arg(&out)
+        .args(["--steps", "field,segment", "--levels", "2", "--quiet"])
+        .spawn()
+        .unwrap();
+    // Kill it once some meshes are done.
+    let t0 = std::time::Instant::now();
+    while log(&out).len() < 3 && t0.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let complete_before = (0..10)
+        .filter(|k| out.join(format!("mesh{k:02}/done.json")).exists())
+        .count();
+    assert!(complete_before >= 2);
+    assert!(complete_before < 10, "the kill came before the end");
+    // No truncated output anywhere: every adf.npy present parses.
+    for k in 0..10 {
+        let f = out.join(format!("mesh{k:02}/adf.npy"));
+        if f.exists() {
+            adf::output::read_npy(&f).expect("an interrupted run leaves no truncated file");
+        }
+    }
+    let (_, v) = batch(&list, &out, &[]);
+    assert_eq!(v["skipped"].as_u64(), Some(complete_before as u64));
+    assert_eq!(v["ok"].as_u64(), Some(10 - complete_before as u64));
+    assert!((0..10).all(|k| out.join(format!("mesh{k:02}/done.json")).exists()));
+}
