@@ -215,9 +215,9 @@ fn is_complete(dir: &Path, mesh: &Path, steps: &[Step]) -> bool {
 fn process(mesh_path: &Path, dir: &Path, o: &BatchOptions, threads: usize) -> Result<Value> {
     let t0 = Instant::now();
     std::fs::create_dir_all(dir).map_err(|e| Error::write(dir, e))?;
-    let mesh = crate::mesh::load(mesh_path)?;
-    mesh.check_analysable()?;
-    let op = LaplaceBeltrami::new(&mesh, MassKind::Lumped)?;
+    let input = crate::mesh::load(mesh_path)?.prepare(crate::mesh::Components::Largest, false)?;
+    let mesh = &input.mesh;
+    let op = LaplaceBeltrami::new(mesh, MassKind::Lumped)?;
     let wants = |s: Step| o.steps.contains(&s);
     let needs_skeleton = wants(Step::Skeleton) || wants(Step::Segment);
     let mut t_min = o.ts.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -241,6 +241,7 @@ fn process(mesh_path: &Path, dir: &Path, o: &BatchOptions, threads: usize) -> Re
     )?;
     let solve_seconds = t0.elapsed().as_secs_f64();
     let mut figures = json!({
+        "input_changes": input.notes,
         "vertices": mesh.num_vertices(),
         "faces": mesh.num_faces(),
         "eigenpairs": pairs.len(),
@@ -261,7 +262,7 @@ fn process(mesh_path: &Path, dir: &Path, o: &BatchOptions, threads: usize) -> Re
         }
     }
     let analysis = if needs_skeleton {
-        let a = skeleton::skeletonize(&mesh, &op, &pairs, &o.skeleton, &AdfOptions::default())?;
+        let a = skeleton::skeletonize(mesh, &op, &pairs, &o.skeleton, &AdfOptions::default())?;
         let s = &a.skeleton;
         figures["skeleton"] = json!({
             "joints": s.count(NodeKind::Joint),
@@ -276,7 +277,11 @@ fn process(mesh_path: &Path, dir: &Path, o: &BatchOptions, threads: usize) -> Re
             crate::output::write_skeleton_obj(&dir.join("skeleton.obj"), s)?;
         }
         if wants(Step::Segment) {
-            crate::output::write_seg(&dir.join("segments.seg"), &a.face_labels)?;
+            let extra = a.segments as u32;
+            crate::output::write_seg(
+                &dir.join("segments.seg"),
+                &input.face_labels_to_input(&a.face_labels, extra),
+            )?;
         }
         Some(a)
     } else {
@@ -287,20 +292,10 @@ fn process(mesh_path: &Path, dir: &Path, o: &BatchOptions, threads: usize) -> Re
         let mut ro = RenderOptions::default();
         ro.set_view("60,20")?;
         let skel = analysis.as_ref().map(|a| &a.skeleton);
-        let img = render::render(
-            &mesh,
-            &Colouring::Field(fields[0].values.clone()),
-            skel,
-            &ro,
-        )?;
+        let img = render::render(mesh, &Colouring::Field(fields[0].values.clone()), skel, &ro)?;
         render::write_png(&dir.join("adf.png"), &img)?;
         if let (Some(a), true) = (&analysis, wants(Step::Segment)) {
-            let img = render::render(
-                &mesh,
-                &Colouring::Segments(a.face_labels.clone()),
-                skel,
-                &ro,
-            )?;
+            let img = render::render(mesh, &Colouring::Segments(a.face_labels.clone()), skel, &ro)?;
             render::write_png(&dir.join("segments.png"), &img)?;
         }
     }

@@ -356,6 +356,18 @@ struct SolverArgs {
     /// high-performance adapter).
     #[arg(long)]
     adapter: Option<String>,
+    /// Several connected components: keep the largest (by area) or refuse.
+    #[arg(long, value_enum, default_value = "largest")]
+    components: ComponentsArg,
+    /// Split non-manifold vertices and edges so the mesh becomes a manifold.
+    #[arg(long)]
+    repair: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ComponentsArg {
+    Largest,
+    Error,
 }
 
 impl Default for SolverArgs {
@@ -370,6 +382,8 @@ impl Default for SolverArgs {
             seed: o.seed,
             threads: o.threads,
             adapter: o.adapter,
+            components: ComponentsArg::Largest,
+            repair: false,
         }
     }
 }
@@ -380,6 +394,12 @@ impl SolverArgs {
             BackendArg::Cpu => Backend::Cpu,
             BackendArg::Gpu => Backend::Gpu,
             BackendArg::CpuIterative => Backend::CpuIterative,
+        }
+    }
+    fn components(&self) -> mesh::Components {
+        match self.components {
+            ComponentsArg::Largest => mesh::Components::Largest,
+            ComponentsArg::Error => mesh::Components::Error,
         }
     }
     fn mass(&self) -> MassKind {
@@ -598,17 +618,25 @@ struct Prepared {
     mesh: TriMesh,
     op: LaplaceBeltrami,
     operator_seconds: f64,
+    /// How the input became `mesh` (dropped, split or discarded parts) and the way back.
+    input: mesh::Prepared,
 }
 
-fn prepare(path: &Path, mass: MassKind) -> Result<Prepared> {
+fn prepare(path: &Path, solver: &SolverArgs, quiet: bool) -> Result<Prepared> {
     let t = Instant::now();
-    let mesh = mesh::load(path)?;
-    mesh.check_analysable()?;
-    let op = LaplaceBeltrami::new(&mesh, mass)?;
+    let loaded = mesh::load(path)?;
+    let input = loaded.prepare(solver.components(), solver.repair)?;
+    if !quiet {
+        for n in &input.notes {
+            eprintln!("adf: {}: {n}", path.display());
+        }
+    }
+    let op = LaplaceBeltrami::new(&input.mesh, solver.mass())?;
     Ok(Prepared {
-        mesh,
+        mesh: input.mesh.clone(),
         op,
         operator_seconds: t.elapsed().as_secs_f64(),
+        input,
     })
 }
 
@@ -625,7 +653,22 @@ fn eigen_json(p: &Prepared, pairs: &Eigenpairs, solve_seconds: f64, total: f64) 
         "seconds": { "operator": p.operator_seconds, "solve": solve_seconds, "total": total },
         "solver": pairs.stats,
         "peak_rss_bytes": peak_rss_bytes(),
+        "input": input_json(p),
     })
+}
+
+/// How the input was made analysable (empty `changes` when it was used as is).
+fn input_json(p: &Prepared) -> Value {
+    json!({
+        "vertices": p.input.input_vertices,
+        "faces": p.input.input_faces,
+        "changes": p.input.notes,
+    })
+}
+
+/// Per-vertex values in the input's numbering (NaN where the input vertex was dropped).
+fn to_input(p: &Prepared, values: &[f64]) -> Vec<f64> {
+    p.input.vertex_values_to_input(values, f64::NAN)
 }
 
 fn eigen_command(
@@ -637,7 +680,7 @@ fn eigen_command(
 ) -> Result<()> {
     let start = Instant::now();
     let options = solver.options()?;
-    let p = prepare(path, solver.mass())?;
+    let p = prepare(path, solver, common.quiet)?;
     let progress = Progress::terminal(common.quiet);
     let t = Instant::now();
     let pairs = eigen::solve(&p.op, k, solver.backend(), &options, &progress)?;
@@ -652,8 +695,17 @@ fn eigen_command(
         output::refuse_overwriting_input(&evals, &[path])?;
         output::refuse_overwriting_input(&evecs, &[path])?;
         output::write_npy(&evals, &[k], |i| pairs.values[i])?;
-        let n = p.mesh.num_vertices();
-        output::write_npy(&evecs, &[n, k], |i| pairs.vectors[(i / k, i % k)])?;
+        // Rows in the input's vertex numbering; NaN rows for vertices that were dropped.
+        let n = p.input.input_vertices;
+        let cols: Vec<Vec<f64>> = (0..k)
+            .map(|j| {
+                to_input(
+                    &p,
+                    pairs.vectors.col(j).try_as_col_major().unwrap().as_slice(),
+                )
+            })
+            .collect();
+        output::write_npy(&evecs, &[n, k], |i| cols[i % k][i / k])?;
     }
     let total = start.elapsed().as_secs_f64();
     if common.json {
@@ -748,6 +800,7 @@ fn compute_fields(
     let json = json!({
         "vertices": p.mesh.num_vertices(),
         "faces": p.mesh.num_faces(),
+        "input": input_json(p),
         "eigenpairs_computed": pairs.len(),
         "lambda1": pairs.values[1],
         "max_relative_residual": pairs.max_residual(),
@@ -782,12 +835,14 @@ fn write_fields(
         .to_ascii_lowercase();
     match ext.as_str() {
         "npy" => {
-            let n = p.mesh.num_vertices();
+            // The input's vertex numbering (NaN where a vertex was dropped).
+            let n = p.input.input_vertices;
+            let mapped: Vec<Vec<f64>> = fields.iter().map(|f| to_input(p, &f.values)).collect();
             if fields.len() == 1 {
-                output::write_npy(out, &[n], |i| fields[0].values[i])
+                output::write_npy(out, &[n], |i| mapped[0][i])
             } else {
                 let c = fields.len();
-                output::write_npy(out, &[n, c], |i| fields[i % c].values[i / c])
+                output::write_npy(out, &[n, c], |i| mapped[i % c][i / c])
             }
         }
         "ply" => {
@@ -816,7 +871,7 @@ fn field_command(
     if let Some(o) = png {
         output::refuse_overwriting_input(o, &[path])?;
     }
-    let p = prepare(path, solver.mass())?;
+    let p = prepare(path, solver, common.quiet)?;
     let progress = Progress::terminal(common.quiet);
     let r = compute_fields(&p, ts, delta, solver, &progress)?;
     progress.finish();
@@ -869,7 +924,7 @@ fn demo(out: &Path, common: &Common) -> Result<()> {
     })?;
     let mesh_path = out.join("spot.obj");
     output::write_atomic(&mesh_path, |w| std::io::Write::write_all(w, DEMO_MESH))?;
-    let p = prepare(&mesh_path, MassKind::Lumped)?;
+    let p = prepare(&mesh_path, &SolverArgs::default(), common.quiet)?;
     let report = p.mesh.report();
     let solver = SolverArgs::default();
     let ts = [2.0, 0.5, 1.0 / 32.0];
@@ -1003,6 +1058,21 @@ struct SkeletonRun {
     json: Value,
 }
 
+/// The skeleton with its vertex lists in the input's numbering.
+fn skeleton_in_input_numbering(r: &SkeletonRun) -> skeleton::Skeleton {
+    let mut s = r.analysis.skeleton.clone();
+    let origin = &r.p.input.vertex_origin;
+    let map = |v: &mut Vec<u32>| {
+        let mut m: Vec<u32> = v.iter().map(|&x| origin[x as usize]).collect();
+        m.sort_unstable();
+        m.dedup();
+        *v = m;
+    };
+    s.nodes.iter_mut().for_each(|n| map(&mut n.vertices));
+    s.bones.iter_mut().for_each(|b| map(&mut b.vertices));
+    s
+}
+
 /// Picture settings of the `--png` shortcuts: `adf render`'s defaults.
 fn default_picture() -> PictureArgs {
     PictureArgs {
@@ -1021,7 +1091,7 @@ fn run_skeleton(
 ) -> Result<SkeletonRun> {
     let start = Instant::now();
     let options = args.options()?;
-    let p = prepare(path, solver.mass())?;
+    let p = prepare(path, solver, common.quiet)?;
     let progress = Progress::terminal(common.quiet);
     let t_min = *options.level_ts().last().unwrap();
     let t0 = Instant::now();
@@ -1048,6 +1118,7 @@ fn run_skeleton(
     let json = json!({
         "vertices": p.mesh.num_vertices(),
         "faces": p.mesh.num_faces(),
+        "input": input_json(&p),
         "backend": pairs.stats.backend,
         "eigenpairs": pairs.len(),
         "levels": s.levels,
@@ -1092,7 +1163,7 @@ fn skeleton_command(
         )?;
     }
     if let Some(o) = out {
-        output::write_skeleton_json(o, &r.analysis.skeleton)?;
+        output::write_skeleton_json(o, &skeleton_in_input_numbering(&r))?;
     }
     if let Some(o) = obj {
         output::write_skeleton_obj(o, &r.analysis.skeleton)?;
@@ -1139,7 +1210,13 @@ fn segment_command(
         )?;
     }
     if let Some(o) = out {
-        output::write_seg(o, &r.analysis.face_labels)?;
+        // One label per input face; faces that were dropped get their own extra label.
+        let extra = r.analysis.segments as u32;
+        output::write_seg(
+            o,
+            &r.p.input
+                .face_labels_to_input(&r.analysis.face_labels, extra),
+        )?;
     }
     if let Some(o) = ply {
         output::write_ply_with_face_labels(o, &r.p.mesh, &r.analysis.face_labels)?;
@@ -1231,12 +1308,20 @@ fn render_command(
     common: &Common,
 ) -> Result<()> {
     output::refuse_overwriting_input(out, &[path])?;
-    let mesh = mesh::load(path)?;
-    mesh.check_analysable()?;
+    let input = mesh::load(path)?.prepare(solver.components(), solver.repair)?;
+    let mesh = input.mesh.clone();
     let skel = skeleton_path.map(output::read_skeleton_json).transpose()?;
     let progress = Progress::terminal(common.quiet);
     let colouring = if let Some(seg) = segments {
-        let labels = output::read_seg(seg)?;
+        let mut labels = output::read_seg(seg)?;
+        if labels.len() == input.input_faces && labels.len() != mesh.num_faces() {
+            // A .seg in the input's face numbering (as `adf segment` writes it).
+            labels = input
+                .face_origin
+                .iter()
+                .map(|&f| labels[f as usize])
+                .collect();
+        }
         if labels.len() != mesh.num_faces() {
             return Err(Error::InvalidRequest(format!(
                 "{}: {} labels for {} faces",

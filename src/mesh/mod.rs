@@ -12,9 +12,11 @@
 //! assert!(torus.check_analysable().is_ok());
 //! ```
 
+mod clean;
 mod generate;
 mod read;
 mod topology;
+pub use clean::{Components, Prepared};
 
 pub use generate::{grid_square, icosphere, torus};
 pub use read::load;

@@ -1,0 +1,336 @@
+//! Making real-world meshes analysable, with every change stated and every output index
+//! traceable to the input (see [`Prepared`]).
+//!
+//! Policies:
+//! - faces that repeat a vertex index are dropped (they have no area);
+//! - vertices no face uses are dropped;
+//! - several connected components: [`Components::Largest`] keeps the one with the largest
+//!   area (default), [`Components::Error`] refuses;
+//! - non-manifold edges and vertices are an error naming the first offenders, unless
+//!   `repair` is set: every vertex is then split into one copy per *fan* of its triangles
+//!   (triangles around it connected through edges shared by exactly two triangles), which
+//!   makes every edge and vertex manifold (non-manifold edges become boundary edges);
+//! - open boundaries are kept: the operator has natural (Neumann) conditions there.
+
+use super::TriMesh;
+use crate::error::{Error, Result};
+use std::collections::HashMap;
+
+/// What to do with several connected components.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Components {
+    /// Keep the component with the largest area (the others are reported).
+    #[default]
+    Largest,
+    /// Refuse meshes with more than one component.
+    Error,
+}
+
+/// A mesh ready for the spectral stages, with the way back to the input.
+#[derive(Clone, Debug)]
+pub struct Prepared {
+    /// The analysable mesh.
+    pub mesh: TriMesh,
+    /// Input vertex of each vertex of `mesh` (split copies share their input vertex).
+    pub vertex_origin: Vec<u32>,
+    /// Input face of each face of `mesh`.
+    pub face_origin: Vec<u32>,
+    /// Vertices of the input.
+    pub input_vertices: usize,
+    /// Faces of the input.
+    pub input_faces: usize,
+    /// What was changed, one sentence each.
+    pub notes: Vec<String>,
+}
+
+impl Prepared {
+    /// Spreads per-vertex values back to the input's vertices (`fill` where a vertex was
+    /// dropped; the first copy's value where one was split).
+    pub fn vertex_values_to_input(&self, values: &[f64], fill: f64) -> Vec<f64> {
+        let mut out = vec![fill; self.input_vertices];
+        let mut set = vec![false; self.input_vertices];
+        for (v, &o) in self.vertex_origin.iter().enumerate() {
+            if !set[o as usize] {
+                out[o as usize] = values[v];
+                set[o as usize] = true;
+            }
+        }
+        out
+    }
+
+    /// Spreads per-face labels back to the input's faces (`fill` where a face was dropped).
+    pub fn face_labels_to_input(&self, labels: &[u32], fill: u32) -> Vec<u32> {
+        let mut out = vec![fill; self.input_faces];
+        for (f, &o) in self.face_origin.iter().enumerate() {
+            out[o as usize] = labels[f];
+        }
+        out
+    }
+}
+
+/// Positions, the input vertex of each, faces, and the number of extra vertex copies.
+type Split = (Vec<[f64; 3]>, Vec<u32>, Vec<[u32; 3]>, usize);
+
+/// Splits every vertex into one copy per fan of its triangles.
+fn split_nonmanifold(mesh: &TriMesh, faces: &[[u32; 3]]) -> Split {
+    let n = mesh.num_vertices();
+    let mut edge_faces: HashMap<(u32, u32), Vec<u32>> = HashMap::new();
+    for (fi, f) in faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            edge_faces
+                .entry((a.min(b), a.max(b)))
+                .or_default()
+                .push(fi as u32);
+        }
+    }
+    let mut vert_faces: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for (fi, f) in faces.iter().enumerate() {
+        for &v in f {
+            vert_faces[v as usize].push(fi as u32);
+        }
+    }
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    // Fan id of every corner (face, k).
+    let mut corner_fan = vec![[0u32; 3]; faces.len()];
+    let mut splits = 0;
+    for v in 0..n as u32 {
+        let around = &vert_faces[v as usize];
+        if around.is_empty() {
+            continue;
+        }
+        let index: HashMap<u32, usize> = around.iter().enumerate().map(|(i, &f)| (f, i)).collect();
+        let mut parent: Vec<usize> = (0..around.len()).collect();
+        for &f in around {
+            for &w in &faces[f as usize] {
+                if w == v {
+                    continue;
+                }
+                let shared = &edge_faces[&(v.min(w), v.max(w))];
+                if shared.len() == 2 {
+                    let a = find(&mut parent, index[&shared[0]]);
+                    let b = find(&mut parent, index[&shared[1]]);
+                    parent[a] = b;
+                }
+            }
+        }
+        let mut fan_of_root: HashMap<usize, u32> = HashMap::new();
+        for (i, &f) in around.iter().enumerate() {
+            let root = find(&mut parent, i);
+            let next = fan_of_root.len() as u32;
+            let fan = *fan_of_root.entry(root).or_insert(next);
+            let k = faces[f as usize].iter().position(|&x| x == v).unwrap();
+            corner_fan[f as usize][k] = fan;
+        }
+        splits += fan_of_root.len() - 1;
+    }
+    let mut fresh: HashMap<(u32, u32), u32> = HashMap::new();
+    let (mut positions, mut origin) = (Vec::new(), Vec::new());
+    let new_faces = faces
+        .iter()
+        .zip(&corner_fan)
+        .map(|(f, fans)| {
+            [0, 1, 2].map(|k| {
+                let key = (f[k], fans[k]);
+                let next = fresh.len() as u32;
+                *fresh.entry(key).or_insert_with(|| {
+                    positions.push(mesh.positions[f[k] as usize]);
+                    origin.push(f[k]);
+                    next
+                })
+            })
+        })
+        .collect();
+    (positions, origin, new_faces, splits)
+}
+
+impl TriMesh {
+    /// Applies the policies of this module; errors name the file and the problem.
+    pub fn prepare(&self, components: Components, repair: bool) -> Result<Prepared> {
+        let fail = |message: String| Error::InvalidMesh {
+            context: self.name.clone(),
+            message,
+        };
+        let mut notes = Vec::new();
+        let r = self.report();
+        // 1. Faces with a repeated index.
+        let mut faces: Vec<[u32; 3]> = Vec::with_capacity(self.faces.len());
+        let mut face_origin: Vec<u32> = Vec::with_capacity(self.faces.len());
+        for (i, f) in self.faces.iter().enumerate() {
+            if f[0] != f[1] && f[1] != f[2] && f[0] != f[2] {
+                faces.push(*f);
+                face_origin.push(i as u32);
+            }
+        }
+        if faces.len() < self.faces.len() {
+            notes.push(format!(
+                "dropped {} faces that repeat a vertex index",
+                self.faces.len() - faces.len()
+            ));
+        }
+        if faces.is_empty() {
+            return Err(fail("the mesh has no faces".into()));
+        }
+        // 2. Non-manifold spots: error, or split into fans.
+        let (mut positions, mut origin): (Vec<[f64; 3]>, Vec<u32>);
+        if r.nonmanifold_edges > 0 || r.nonmanifold_vertices > 0 {
+            if !repair {
+                return Err(fail(format!(
+                    "not a manifold: {} non-manifold edges and {} non-manifold vertices{}; \
+                     --repair splits them",
+                    r.nonmanifold_edges,
+                    r.nonmanifold_vertices,
+                    first_offenders(self)
+                )));
+            }
+            let (p, o, f, splits) = split_nonmanifold(self, &faces);
+            notes.push(format!(
+                "--repair: split non-manifold spots into {splits} extra vertex copies ({} non-manifold edges, {} vertices before)",
+                r.nonmanifold_edges, r.nonmanifold_vertices
+            ));
+            positions = p;
+            origin = o;
+            faces = f;
+        } else {
+            positions = self.positions.clone();
+            origin = (0..self.num_vertices() as u32).collect();
+        }
+        // 3. Components (by faces sharing vertices), keep the largest by area.
+        let nv = positions.len();
+        let mut parent: Vec<u32> = (0..nv as u32).collect();
+        fn find(p: &mut [u32], mut x: u32) -> u32 {
+            while p[x as usize] != x {
+                p[x as usize] = p[p[x as usize] as usize];
+                x = p[x as usize];
+            }
+            x
+        }
+        for f in &faces {
+            for k in 1..3 {
+                let (a, b) = (find(&mut parent, f[0]), find(&mut parent, f[k]));
+                if a != b {
+                    parent[a as usize] = b;
+                }
+            }
+        }
+        let mut comp_area: HashMap<u32, (f64, usize)> = HashMap::new();
+        let tmp = TriMesh {
+            positions: positions.clone(),
+            faces: Vec::new(),
+            name: self.name.clone(),
+        };
+        for f in &faces {
+            let root = find(&mut parent, f[0]);
+            let e = comp_area.entry(root).or_default();
+            e.0 += tmp.face_area(f);
+            e.1 += 1;
+        }
+        if comp_area.len() > 1 {
+            if components == Components::Error {
+                return Err(fail(format!(
+                    "the mesh has {} connected components; the ADF needs one (λ₁ would be 0); \
+                     --components largest keeps the largest",
+                    comp_area.len()
+                )));
+            }
+            let (&keep, &(area, _)) = comp_area
+                .iter()
+                .max_by(|a, b| a.1.0.total_cmp(&b.1.0).then(b.0.cmp(a.0)))
+                .unwrap();
+            let total: f64 = comp_area.values().map(|c| c.0).sum();
+            let kept: Vec<usize> = (0..faces.len())
+                .filter(|&i| find(&mut parent, faces[i][0]) == keep)
+                .collect();
+            notes.push(format!(
+                "kept the largest of {} connected components ({} of {} faces, {:.1}% of the area)",
+                comp_area.len(),
+                kept.len(),
+                faces.len(),
+                100.0 * area / total
+            ));
+            faces = kept.iter().map(|&i| faces[i]).collect();
+            face_origin = kept.iter().map(|&i| face_origin[i]).collect();
+        }
+        // 4. Unreferenced vertices.
+        let mut used = vec![false; positions.len()];
+        for f in &faces {
+            for &v in f {
+                used[v as usize] = true;
+            }
+        }
+        let dropped = used.iter().filter(|u| !**u).count();
+        if dropped > 0 {
+            let mut remap = vec![u32::MAX; positions.len()];
+            let (mut p2, mut o2) = (Vec::new(), Vec::new());
+            for (v, &u) in used.iter().enumerate() {
+                if u {
+                    remap[v] = p2.len() as u32;
+                    p2.push(positions[v]);
+                    o2.push(origin[v]);
+                }
+            }
+            for f in faces.iter_mut() {
+                *f = f.map(|v| remap[v as usize]);
+            }
+            positions = p2;
+            origin = o2;
+            notes.push(format!(
+                "dropped {dropped} vertices no face uses (outputs keep the input's numbering)"
+            ));
+        }
+        let mesh = TriMesh {
+            positions,
+            faces,
+            name: self.name.clone(),
+        };
+        let report = mesh.check_analysable()?;
+        if report.boundary_edges > 0 {
+            notes.push(format!(
+                "open surface: {} boundary edges in {} loops get natural (Neumann) boundary conditions",
+                report.boundary_edges, report.boundary_loops
+            ));
+        }
+        Ok(Prepared {
+            mesh,
+            vertex_origin: origin,
+            face_origin,
+            input_vertices: self.num_vertices(),
+            input_faces: self.faces.len(),
+            notes,
+        })
+    }
+}
+
+/// " (first: edge 3–7, vertex 12, …)" for the error message.
+fn first_offenders(mesh: &TriMesh) -> String {
+    let mut count: HashMap<(u32, u32), usize> = HashMap::new();
+    for f in &mesh.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            *count.entry((a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    let mut edges: Vec<(u32, u32)> = count
+        .into_iter()
+        .filter(|(_, c)| *c > 2)
+        .map(|(e, _)| e)
+        .collect();
+    edges.sort();
+    let listed: Vec<String> = edges
+        .iter()
+        .take(3)
+        .map(|(a, b)| format!("edge {a}–{b}"))
+        .collect();
+    if listed.is_empty() {
+        " (non-manifold vertices: bow-ties where separate fans of triangles meet; `adf info` counts them)".into()
+    } else {
+        format!(" (first: {})", listed.join(", "))
+    }
+}
