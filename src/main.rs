@@ -572,6 +572,7 @@ fn info(path: &Path, common: &Common) -> Result<()> {
         let mut v = serde_json::to_value(&r).unwrap();
         v["file"] = json!(path.display().to_string());
         v["closed_manifold"] = json!(r.is_closed_manifold());
+        v["peak_rss_bytes"] = json!(peak_rss_bytes());
         print_json(&v);
         return Ok(());
     }

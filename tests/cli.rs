@@ -462,3 +462,49 @@ fn render_and_png_shortcuts() {
         "nothing written on error"
     );
 }
+
+#[test]
+fn a_killed_run_leaves_the_previous_output_intact() {
+    // evecs.npy of a 40,962-vertex sphere at k = 100 is 33 MB: kills at several moments,
+    // some of them while it is being written, must leave the earlier file whole.
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("s.obj");
+    adf::output::write_obj(&mesh, &adf::mesh::icosphere(6)).unwrap();
+    let out = dir.path().join("out");
+    let run = |k: &str| {
+        Command::new(env!("CARGO_BIN_EXE_adf"))
+            .args([
+                "eigen",
+                mesh.to_str().unwrap(),
+                "-k",
+                k,
+                "--out",
+                out.to_str().unwrap(),
+                "--quiet",
+            ])
+            .spawn()
+            .unwrap()
+    };
+    assert!(run("20").wait().unwrap().success());
+    let evecs = out.join("evecs.npy");
+    let before = std::fs::read(&evecs).unwrap();
+    let (shape, _) = adf::output::read_npy(&evecs).unwrap();
+    assert_eq!(shape, vec![40962, 20]);
+    for delay_ms in [300u64, 900, 1500, 2100, 2700, 3300] {
+        let mut child = run("100");
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        let _ = child.kill();
+        let status = child.wait().unwrap();
+        // Either the old file (killed) or the complete new one (finished first).
+        let (shape, _) = adf::output::read_npy(&evecs).expect("evecs.npy is never truncated");
+        if status.success() {
+            assert_eq!(shape, vec![40962, 100]);
+            break;
+        }
+        assert_eq!(
+            std::fs::read(&evecs).unwrap(),
+            before,
+            "killed at {delay_ms} ms"
+        );
+    }
+}
