@@ -352,7 +352,22 @@ pub fn run(
                         json!({ "mesh": mesh.display().to_string(), "index": idx, "status": "skipped" })
                     } else {
                         let _ = std::fs::remove_file(dir.join("done.json"));
-                        match process(mesh, &dir, o, threads) {
+                        // A panic inside one mesh's pipeline is that mesh's error, not the batch's.
+                        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                            process(mesh, &dir, o, threads)
+                        }))
+                        .unwrap_or_else(|p| {
+                            let what = p
+                                .downcast_ref::<String>()
+                                .cloned()
+                                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                                .unwrap_or_else(|| "unknown".into());
+                            Err(Error::Numerical(format!(
+                                "{}: internal error (panic: {what}); please report it",
+                                mesh.display()
+                            )))
+                        });
+                        match result {
                             Ok(figures) => {
                                 let stamp = input_stamp(mesh).unwrap_or((0, 0));
                                 let done = json!({
