@@ -80,27 +80,33 @@ pub struct ReebGraph {
 
 const NONE: u32 = u32::MAX;
 
+/// Independent cycles of a graph (its first Betti number): edges − nodes + components.
+pub fn independent_cycles(nodes: usize, edges: impl Iterator<Item = (usize, usize)>) -> usize {
+    let mut parent: Vec<usize> = (0..nodes).collect();
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    let (mut components, mut count) = (nodes, 0);
+    for (a, b) in edges {
+        count += 1;
+        let (x, y) = (find(&mut parent, a), find(&mut parent, b));
+        if x != y {
+            parent[x] = y;
+            components -= 1;
+        }
+    }
+    count + components - nodes
+}
+
 impl ReebGraph {
     /// Independent cycles: arcs − nodes + connected components. Equals the genus on a closed
     /// orientable surface.
     pub fn loops(&self) -> usize {
-        let mut parent: Vec<usize> = (0..self.nodes.len()).collect();
-        fn find(p: &mut [usize], mut x: usize) -> usize {
-            while p[x] != x {
-                p[x] = p[p[x]];
-                x = p[x];
-            }
-            x
-        }
-        let mut components = self.nodes.len();
-        for a in &self.arcs {
-            let (x, y) = (find(&mut parent, a.from), find(&mut parent, a.to));
-            if x != y {
-                parent[x] = y;
-                components -= 1;
-            }
-        }
-        self.arcs.len() + components - self.nodes.len()
+        independent_cycles(self.nodes.len(), self.arcs.iter().map(|a| (a.from, a.to)))
     }
 
     /// `#maxima − Σ saddle multiplicities + #minima`, which equals the Euler characteristic

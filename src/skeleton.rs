@@ -133,23 +133,7 @@ pub struct Skeleton {
 impl Skeleton {
     /// Independent cycles: bones − nodes + connected components.
     pub fn loops(&self) -> usize {
-        let mut p: Vec<usize> = (0..self.nodes.len()).collect();
-        fn find(p: &mut [usize], mut x: usize) -> usize {
-            while p[x] != x {
-                p[x] = p[p[x]];
-                x = p[x];
-            }
-            x
-        }
-        let mut comps = self.nodes.len();
-        for b in &self.bones {
-            let (x, y) = (find(&mut p, b.from), find(&mut p, b.to));
-            if x != y {
-                p[x] = y;
-                comps -= 1;
-            }
-        }
-        self.bones.len() + comps - self.nodes.len()
+        crate::reeb::independent_cycles(self.nodes.len(), self.bones.iter().map(|b| (b.from, b.to)))
     }
 
     /// Nodes of a kind.
