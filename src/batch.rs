@@ -27,6 +27,8 @@
 //!     eigen: Default::default(),
 //!     jobs: 1,
 //!     shard: (1, 1),
+//!     components: Default::default(),
+//!     repair: false,
 //! };
 //! let bar = indicatif::ProgressBar::hidden();
 //! assert_eq!(batch::run(&[mesh.clone()], &options, &bar).unwrap().ok, 1);
@@ -114,6 +116,10 @@ pub struct BatchOptions {
     pub jobs: usize,
     /// `(I, N)`: this run takes list indices ≡ I−1 (mod N).
     pub shard: (usize, usize),
+    /// Several components: keep the largest or fail the mesh.
+    pub components: crate::mesh::Components,
+    /// Split non-manifold spots (see [`crate::mesh::Prepared`]).
+    pub repair: bool,
 }
 
 /// What a batch did.
@@ -215,7 +221,7 @@ fn is_complete(dir: &Path, mesh: &Path, steps: &[Step]) -> bool {
 fn process(mesh_path: &Path, dir: &Path, o: &BatchOptions, threads: usize) -> Result<Value> {
     let t0 = Instant::now();
     std::fs::create_dir_all(dir).map_err(|e| Error::write(dir, e))?;
-    let input = crate::mesh::load(mesh_path)?.prepare(crate::mesh::Components::Largest, false)?;
+    let input = crate::mesh::load(mesh_path)?.prepare(o.components, o.repair)?;
     let mesh = &input.mesh;
     let op = LaplaceBeltrami::new(mesh, MassKind::Lumped)?;
     let wants = |s: Step| o.steps.contains(&s);

@@ -1394,6 +1394,8 @@ fn batch_command(
         eigen: solver.options()?,
         jobs: jobs.max(1),
         shard: adf::batch::parse_shard(shard)?,
+        components: solver.components(),
+        repair: solver.repair,
     };
     let bar = if common.quiet || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         indicatif::ProgressBar::hidden()

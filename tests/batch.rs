@@ -134,6 +134,31 @@ fn batch_runs_resumes_and_shards() {
         (Some(1), Some(9))
     );
 
+    // The input options reach every mesh: two disjoint spheres are analysed by their larger
+    // one by default and refused with --components error.
+    let mut two = adf::mesh::icosphere(3);
+    let small = adf::mesh::icosphere(2);
+    let offset = two.num_vertices() as u32;
+    two.positions.extend(
+        small
+            .positions
+            .iter()
+            .map(|p| [p[0] * 0.5 + 3.0, p[1] * 0.5, p[2] * 0.5]),
+    );
+    two.faces
+        .extend(small.faces.iter().map(|f| f.map(|v| v + offset)));
+    adf::output::write_obj(&dir.path().join("two.obj"), &two).unwrap();
+    let two_list = dir.path().join("two.txt");
+    std::fs::write(&two_list, "two.obj\n").unwrap();
+    let (code, v) = batch(&two_list, &dir.path().join("largest"), &[]);
+    assert_eq!((code, v["ok"].as_u64()), (Some(0), Some(1)));
+    let (code, v) = batch(
+        &two_list,
+        &dir.path().join("strict"),
+        &["--components", "error"],
+    );
+    assert_eq!((code, v["failed"].as_u64()), (Some(1), Some(1)));
+
     // Shards 1/2 and 2/2 cover the list exactly once.
     let (a, b) = (dir.path().join("s1"), dir.path().join("s2"));
     batch(&list, &a, &["--shard", "1/2"]);
