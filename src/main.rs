@@ -1059,6 +1059,19 @@ struct SkeletonRun {
     json: Value,
 }
 
+impl SkeletonRun {
+    /// The `--png` picture: the mesh in `colouring` with the skeleton over it.
+    fn picture(&self, colouring: render::Colouring, solver: &SolverArgs, out: &Path) -> Result<()> {
+        default_picture().render(
+            &self.p.mesh,
+            &colouring,
+            Some(&self.analysis.skeleton),
+            solver.adapter.clone(),
+            out,
+        )
+    }
+}
+
 /// The skeleton with its vertex lists in the input's numbering.
 fn skeleton_in_input_numbering(r: &SkeletonRun) -> skeleton::Skeleton {
     let mut s = r.analysis.skeleton.clone();
@@ -1087,9 +1100,13 @@ fn default_picture() -> PictureArgs {
 fn run_skeleton(
     path: &Path,
     args: &SkeletonArgs,
+    outputs: &[Option<&Path>],
     solver: &SolverArgs,
     common: &Common,
 ) -> Result<SkeletonRun> {
+    for o in outputs.iter().flatten() {
+        output::refuse_overwriting_input(o, &[path])?;
+    }
     let start = Instant::now();
     let options = args.options()?;
     let p = prepare(path, solver, common.quiet)?;
@@ -1149,19 +1166,9 @@ fn skeleton_command(
     common: &Common,
 ) -> Result<()> {
     let [out, obj, png] = outputs;
-    for o in outputs.into_iter().flatten() {
-        output::refuse_overwriting_input(o, &[path])?;
-    }
-    let r = run_skeleton(path, args, solver, common)?;
+    let r = run_skeleton(path, args, &outputs, solver, common)?;
     if let Some(o) = png {
-        let colouring = render::Colouring::Field(r.coarse_adf.clone());
-        default_picture().render(
-            &r.p.mesh,
-            &colouring,
-            Some(&r.analysis.skeleton),
-            solver.adapter.clone(),
-            o,
-        )?;
+        r.picture(render::Colouring::Field(r.coarse_adf.clone()), solver, o)?;
     }
     if let Some(o) = out {
         output::write_skeleton_json(o, &skeleton_in_input_numbering(&r))?;
@@ -1183,7 +1190,6 @@ fn skeleton_command(
             s.loops(),
             s.levels
         );
-        let _ = &r.p;
     }
     Ok(())
 }
@@ -1196,17 +1202,11 @@ fn segment_command(
     common: &Common,
 ) -> Result<()> {
     let [out, ply, png] = outputs;
-    for o in outputs.into_iter().flatten() {
-        output::refuse_overwriting_input(o, &[path])?;
-    }
-    let r = run_skeleton(path, args, solver, common)?;
+    let r = run_skeleton(path, args, &outputs, solver, common)?;
     if let Some(o) = png {
-        let colouring = render::Colouring::Segments(r.analysis.face_labels.clone());
-        default_picture().render(
-            &r.p.mesh,
-            &colouring,
-            Some(&r.analysis.skeleton),
-            solver.adapter.clone(),
+        r.picture(
+            render::Colouring::Segments(r.analysis.face_labels.clone()),
+            solver,
             o,
         )?;
     }
