@@ -84,7 +84,7 @@ fn flawed_meshes_table() {
         "beast.obj" => (false, true),
         "bunny_stanford_orig.obj" => (true, false),
         "cow.obj" => (false, true),
-        "ogre.obj" => (false, false),
+        "ogre.obj" => (true, false),
         other => panic!("unexpected file {other}"),
     };
     let mut rows = vec![

@@ -259,3 +259,40 @@ fn generated_meshes_have_the_right_topology() {
         (20, 1, 1, None)
     );
 }
+
+#[test]
+fn coincident_vertices_are_welded_and_outputs_map_back() {
+    // Cut an icosphere open at vertex 0: a copy of it takes the faces on one side, as a
+    // seam-split export would. Welding restores the closed sphere.
+    let mut m = adf::mesh::icosphere(2);
+    let n = m.num_vertices() as u32;
+    m.positions.push(m.positions[0]);
+    let mut moved = 0;
+    for f in m.faces.iter_mut() {
+        if f.contains(&0) && moved < 2 {
+            for v in f.iter_mut() {
+                if *v == 0 {
+                    *v = n;
+                }
+            }
+            moved += 1;
+        }
+    }
+    assert!(!m.report().is_closed_manifold());
+    let p = m.prepare(Default::default(), false).unwrap();
+    assert!(p.mesh.report().is_closed_manifold(), "{:?}", p.notes);
+    assert!(
+        p.notes.iter().any(|s| s.contains("welded 1 vertices")),
+        "{:?}",
+        p.notes
+    );
+    assert_eq!(p.mesh.num_vertices(), n as usize);
+    let values: Vec<f64> = (0..p.mesh.num_vertices()).map(|v| v as f64).collect();
+    let back = p.vertex_values_to_input(&values, f64::NAN);
+    assert_eq!(back.len(), n as usize + 1);
+    assert_eq!(
+        back[n as usize], back[0],
+        "the welded copy shares its vertex's value"
+    );
+    assert!(back.iter().all(|v| v.is_finite()));
+}

@@ -42,6 +42,8 @@ pub struct Prepared {
     pub input_faces: usize,
     /// What was changed, one sentence each.
     pub notes: Vec<String>,
+    /// Welded input vertices and the input vertex they were merged into.
+    pub welded: Vec<(u32, u32)>,
 }
 
 impl Prepared {
@@ -55,6 +57,9 @@ impl Prepared {
                 out[o as usize] = values[v];
                 set[o as usize] = true;
             }
+        }
+        for &(dup, canonical) in &self.welded {
+            out[dup as usize] = out[canonical as usize];
         }
         out
     }
@@ -159,11 +164,55 @@ impl TriMesh {
             message,
         };
         let mut notes = Vec::new();
-        let r = self.report();
+        // 0. Weld vertices at bitwise-identical positions, where that adds no non-manifold spot.
+        let mut canonical: HashMap<[u64; 3], u32> = HashMap::new();
+        let mut welded = Vec::new();
+        let target: Vec<u32> = self
+            .positions
+            .iter()
+            .enumerate()
+            .map(|(v, p)| {
+                let key = p.map(f64::to_bits);
+                let c = *canonical.entry(key).or_insert(v as u32);
+                if c != v as u32 {
+                    welded.push((v as u32, c));
+                }
+                c
+            })
+            .collect();
+        let mut source = self.clone();
+        if !welded.is_empty() {
+            let candidate = TriMesh {
+                positions: self.positions.clone(),
+                faces: self
+                    .faces
+                    .iter()
+                    .map(|f| f.map(|v| target[v as usize]))
+                    .collect(),
+                name: self.name.clone(),
+            };
+            let (before, after) = (self.report(), candidate.report());
+            if after.nonmanifold_edges + after.nonmanifold_vertices
+                <= before.nonmanifold_edges + before.nonmanifold_vertices
+            {
+                notes.push(format!(
+                    "welded {} vertices at identical positions",
+                    welded.len()
+                ));
+                source = candidate;
+            } else {
+                notes.push(format!(
+                    "kept {} vertices at identical positions apart (welding would add non-manifold spots)",
+                    welded.len()
+                ));
+                welded.clear();
+            }
+        }
+        let r = source.report();
         // 1. Faces with a repeated index.
-        let mut faces: Vec<[u32; 3]> = Vec::with_capacity(self.faces.len());
-        let mut face_origin: Vec<u32> = Vec::with_capacity(self.faces.len());
-        for (i, f) in self.faces.iter().enumerate() {
+        let mut faces: Vec<[u32; 3]> = Vec::with_capacity(source.faces.len());
+        let mut face_origin: Vec<u32> = Vec::with_capacity(source.faces.len());
+        for (i, f) in source.faces.iter().enumerate() {
             if f[0] != f[1] && f[1] != f[2] && f[0] != f[2] {
                 faces.push(*f);
                 face_origin.push(i as u32);
@@ -187,10 +236,10 @@ impl TriMesh {
                      --repair splits them",
                     r.nonmanifold_edges,
                     r.nonmanifold_vertices,
-                    first_offenders(self)
+                    first_offenders(&source)
                 )));
             }
-            let (p, o, f, splits) = split_nonmanifold(self, &faces);
+            let (p, o, f, splits) = split_nonmanifold(&source, &faces);
             notes.push(format!(
                 "--repair: split non-manifold spots into {splits} extra vertex copies ({} non-manifold edges, {} vertices before)",
                 r.nonmanifold_edges, r.nonmanifold_vertices
@@ -199,8 +248,8 @@ impl TriMesh {
             origin = o;
             faces = f;
         } else {
-            positions = self.positions.clone();
-            origin = (0..self.num_vertices() as u32).collect();
+            positions = source.positions.clone();
+            origin = (0..source.num_vertices() as u32).collect();
         }
         // 3. Components (by faces sharing vertices), keep the largest by area.
         let nv = positions.len();
@@ -266,6 +315,8 @@ impl TriMesh {
             }
         }
         let dropped = used.iter().filter(|u| !**u).count();
+        // Welded vertices are unused now; they were reported above.
+        let unused = dropped.saturating_sub(welded.len());
         if dropped > 0 {
             let mut remap = vec![u32::MAX; positions.len()];
             let (mut p2, mut o2) = (Vec::new(), Vec::new());
@@ -281,9 +332,11 @@ impl TriMesh {
             }
             positions = p2;
             origin = o2;
-            notes.push(format!(
-                "dropped {dropped} vertices no face uses (outputs keep the input's numbering)"
-            ));
+            if unused > 0 {
+                notes.push(format!(
+                    "dropped {unused} vertices no face uses (outputs keep the input's numbering)"
+                ));
+            }
         }
         let mesh = TriMesh {
             positions,
@@ -304,6 +357,7 @@ impl TriMesh {
             input_vertices: self.num_vertices(),
             input_faces: self.faces.len(),
             notes,
+            welded,
         })
     }
 }
