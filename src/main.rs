@@ -616,10 +616,9 @@ fn info(path: &Path, common: &Common) -> Result<()> {
 }
 
 struct Prepared {
-    mesh: TriMesh,
     op: LaplaceBeltrami,
     operator_seconds: f64,
-    /// How the input became `mesh` (dropped, split or discarded parts) and the way back.
+    /// The analysable mesh (`input.mesh`), how the input became it and the way back.
     input: mesh::Prepared,
 }
 
@@ -634,7 +633,6 @@ fn prepare(path: &Path, solver: &SolverArgs, quiet: bool) -> Result<Prepared> {
     }
     let op = LaplaceBeltrami::new(&input.mesh, solver.mass())?;
     Ok(Prepared {
-        mesh: input.mesh.clone(),
         op,
         operator_seconds: t.elapsed().as_secs_f64(),
         input,
@@ -643,8 +641,8 @@ fn prepare(path: &Path, solver: &SolverArgs, quiet: bool) -> Result<Prepared> {
 
 fn eigen_json(p: &Prepared, pairs: &Eigenpairs, solve_seconds: f64, total: f64) -> Value {
     json!({
-        "vertices": p.mesh.num_vertices(),
-        "faces": p.mesh.num_faces(),
+        "vertices": p.input.mesh.num_vertices(),
+        "faces": p.input.mesh.num_faces(),
         "k": pairs.len(),
         "backend": pairs.stats.backend,
         "mass": p.op.mass.kind(),
@@ -786,7 +784,7 @@ fn compute_fields(
     for &t in ts {
         let f = field::adf(&pairs, t, &adf_options)?;
         let n = f.values.len() as f64;
-        let features = field::feature_points(&p.mesh, &f.values);
+        let features = field::feature_points(&p.input.mesh, &f.values);
         per_t.push(json!({
             "t": t,
             "eigenpairs_used": f.pairs_used,
@@ -799,8 +797,8 @@ fn compute_fields(
         fields.push(f);
     }
     let json = json!({
-        "vertices": p.mesh.num_vertices(),
-        "faces": p.mesh.num_faces(),
+        "vertices": p.input.mesh.num_vertices(),
+        "faces": p.input.mesh.num_faces(),
         "input": input_json(p),
         "eigenpairs_computed": pairs.len(),
         "lambda1": pairs.values[1],
@@ -851,7 +849,7 @@ fn write_fields(
                 .iter()
                 .map(|f| (t_name(f.t), f.values.as_slice()))
                 .collect();
-            output::write_ply_with_values(out, &p.mesh, &props)
+            output::write_ply_with_values(out, &p.input.mesh, &props)
         }
         _ => Err(Error::InvalidRequest(format!(
             "{}: --out must end in .npy or .ply",
@@ -881,7 +879,7 @@ fn field_command(
     }
     if let Some(o) = png {
         let colouring = render::Colouring::Field(r.fields[0].values.clone());
-        default_picture().render(&p.mesh, &colouring, None, solver.adapter.clone(), o)?;
+        default_picture().render(&p.input.mesh, &colouring, None, solver.adapter.clone(), o)?;
     }
     if common.json {
         print_json(&r.json);
@@ -926,14 +924,14 @@ fn demo(out: &Path, common: &Common) -> Result<()> {
     let mesh_path = out.join("spot.obj");
     output::write_atomic(&mesh_path, |w| std::io::Write::write_all(w, DEMO_MESH))?;
     let p = prepare(&mesh_path, &SolverArgs::default(), common.quiet)?;
-    let report = p.mesh.report();
+    let report = p.input.mesh.report();
     let solver = SolverArgs::default();
     let ts = [2.0, 0.5, 1.0 / 32.0];
     let progress = Progress::terminal(common.quiet);
     let r = compute_fields(&p, &ts, AdfOptions::default().delta, &solver, &progress)?;
     progress.finish();
     let k = r.pairs.len();
-    let n = p.mesh.num_vertices();
+    let n = p.input.mesh.num_vertices();
     output::write_npy(&out.join("evals.npy"), &[k], |i| r.pairs.values[i])?;
     output::write_npy(&out.join("evecs.npy"), &[n, k], |i| {
         r.pairs.vectors[(i / k, i % k)]
@@ -942,12 +940,21 @@ fn demo(out: &Path, common: &Common) -> Result<()> {
     write_fields(&out.join("adf.npy"), &mesh_path, &p, &r.fields)?;
     // Skeleton and segmentation (§5) from the same eigenpairs (they reach t = 1/32).
     let options = SkeletonOptions::default();
-    let analysis =
-        skeleton::skeletonize(&p.mesh, &p.op, &r.pairs, &options, &AdfOptions::default())?;
+    let analysis = skeleton::skeletonize(
+        &p.input.mesh,
+        &p.op,
+        &r.pairs,
+        &options,
+        &AdfOptions::default(),
+    )?;
     output::write_skeleton_json(&out.join("skeleton.json"), &analysis.skeleton)?;
     output::write_skeleton_obj(&out.join("skeleton.obj"), &analysis.skeleton)?;
     output::write_seg(&out.join("segments.seg"), &analysis.face_labels)?;
-    output::write_ply_with_face_labels(&out.join("segments.ply"), &p.mesh, &analysis.face_labels)?;
+    output::write_ply_with_face_labels(
+        &out.join("segments.ply"),
+        &p.input.mesh,
+        &analysis.face_labels,
+    )?;
     let mut outputs = vec![
         "spot.obj",
         "evals.npy",
@@ -961,7 +968,7 @@ fn demo(out: &Path, common: &Common) -> Result<()> {
         "summary.json",
     ];
     // Pictures, where a GPU adapter (or lavapipe) exists; the rest of the demo does not need one.
-    let pictures = demo_pictures(out, &p.mesh, &r.fields, &analysis);
+    let pictures = demo_pictures(out, &p.input.mesh, &r.fields, &analysis);
     let pictures_note = match &pictures {
         Ok(names) => {
             outputs.extend(names.iter().copied());
@@ -1063,7 +1070,7 @@ impl SkeletonRun {
     /// The `--png` picture: the mesh in `colouring` with the skeleton over it.
     fn picture(&self, colouring: render::Colouring, solver: &SolverArgs, out: &Path) -> Result<()> {
         default_picture().render(
-            &self.p.mesh,
+            &self.p.input.mesh,
             &colouring,
             Some(&self.analysis.skeleton),
             solver.adapter.clone(),
@@ -1124,18 +1131,24 @@ fn run_skeleton(
     let solve_seconds = t0.elapsed().as_secs_f64();
     progress.finish();
     let t1 = Instant::now();
-    let analysis = skeleton::skeletonize(&p.mesh, &p.op, &pairs, &options, &AdfOptions::default())
-        .map_err(|e| match e {
-            Error::InvalidMesh { message, .. } => Error::InvalidMesh {
-                context: path.display().to_string(),
-                message,
-            },
-            other => other,
-        })?;
+    let analysis = skeleton::skeletonize(
+        &p.input.mesh,
+        &p.op,
+        &pairs,
+        &options,
+        &AdfOptions::default(),
+    )
+    .map_err(|e| match e {
+        Error::InvalidMesh { message, .. } => Error::InvalidMesh {
+            context: path.display().to_string(),
+            message,
+        },
+        other => other,
+    })?;
     let s = &analysis.skeleton;
     let json = json!({
-        "vertices": p.mesh.num_vertices(),
-        "faces": p.mesh.num_faces(),
+        "vertices": p.input.mesh.num_vertices(),
+        "faces": p.input.mesh.num_faces(),
         "input": input_json(&p),
         "backend": pairs.stats.backend,
         "eigenpairs": pairs.len(),
@@ -1220,7 +1233,7 @@ fn segment_command(
         )?;
     }
     if let Some(o) = ply {
-        output::write_ply_with_face_labels(o, &r.p.mesh, &r.analysis.face_labels)?;
+        output::write_ply_with_face_labels(o, &r.p.input.mesh, &r.analysis.face_labels)?;
     }
     if common.json {
         print_json(&r.json);
@@ -1229,7 +1242,7 @@ fn segment_command(
             "{}: {} segments over {} faces",
             path.display(),
             r.analysis.segments,
-            r.p.mesh.num_faces()
+            r.p.input.mesh.num_faces()
         );
     }
     Ok(())
@@ -1310,7 +1323,7 @@ fn render_command(
 ) -> Result<()> {
     output::refuse_overwriting_input(out, &[path])?;
     let input = mesh::load(path)?.prepare(solver.components(), solver.repair)?;
-    let mesh = input.mesh.clone();
+    let mesh = &input.mesh;
     let skel = skeleton_path.map(output::read_skeleton_json).transpose()?;
     let progress = Progress::terminal(common.quiet);
     let colouring = if let Some(seg) = segments {
@@ -1333,7 +1346,7 @@ fn render_command(
         }
         render::Colouring::Segments(labels)
     } else {
-        let op = LaplaceBeltrami::new(&mesh, solver.mass())?;
+        let op = LaplaceBeltrami::new(mesh, solver.mass())?;
         if let Some(i) = eigenvector {
             let pairs = eigen::solve(&op, i + 1, solver.backend(), &solver.options()?, &progress)?;
             render::Colouring::Signed(pairs.vectors.col(i).iter().copied().collect())
@@ -1350,13 +1363,7 @@ fn render_command(
         }
     };
     progress.finish();
-    picture.render(
-        &mesh,
-        &colouring,
-        skel.as_ref(),
-        solver.adapter.clone(),
-        out,
-    )?;
+    picture.render(mesh, &colouring, skel.as_ref(), solver.adapter.clone(), out)?;
     if common.json {
         print_json(&json!({ "wrote": out.display().to_string() }));
     } else {

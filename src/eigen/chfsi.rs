@@ -626,7 +626,6 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
         let residuals = super::relative_residuals(op, &values, x.as_ref());
         t.residual += tic.elapsed().as_secs_f64();
         progress.finish();
-        let _ = lambda1;
         let stats = SolveStats {
             backend: self.backend.name().into(),
             method: "Chebyshev-filtered subspace iteration (f32 block kernels, f64 Rayleigh-Ritz, mixed-precision refinement)".into(),

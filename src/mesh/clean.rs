@@ -180,7 +180,9 @@ impl TriMesh {
                 c
             })
             .collect();
-        let mut source = self.clone();
+        // Only a welded copy of the mesh is made; otherwise the input is read in place.
+        let mut source = std::borrow::Cow::Borrowed(self);
+        let mut r = self.report();
         if !welded.is_empty() {
             let candidate = TriMesh {
                 positions: self.positions.clone(),
@@ -191,15 +193,16 @@ impl TriMesh {
                     .collect(),
                 name: self.name.clone(),
             };
-            let (before, after) = (self.report(), candidate.report());
+            let after = candidate.report();
             if after.nonmanifold_edges + after.nonmanifold_vertices
-                <= before.nonmanifold_edges + before.nonmanifold_vertices
+                <= r.nonmanifold_edges + r.nonmanifold_vertices
             {
                 notes.push(format!(
                     "welded {} vertices at identical positions",
                     welded.len()
                 ));
-                source = candidate;
+                source = std::borrow::Cow::Owned(candidate);
+                r = after;
             } else {
                 notes.push(format!(
                     "kept {} vertices at identical positions apart (welding would add non-manifold spots)",
@@ -208,7 +211,6 @@ impl TriMesh {
                 welded.clear();
             }
         }
-        let r = source.report();
         // 1. Faces with a repeated index.
         let mut faces: Vec<[u32; 3]> = Vec::with_capacity(source.faces.len());
         let mut face_origin: Vec<u32> = Vec::with_capacity(source.faces.len());

@@ -12,8 +12,6 @@ pub struct CpuDevice {
     p: usize,
     threads: usize,
     storage: Vec<Vec<f32>>,
-    /// Panel id → index into `storage` (swap relabels).
-    slot: Vec<usize>,
     results: Vec<f32>,
 }
 
@@ -31,13 +29,12 @@ impl CpuDevice {
             p: panel_width.clamp(1, super::MAX_PANEL),
             threads,
             storage: Vec::new(),
-            slot: Vec::new(),
             results: Vec::new(),
         }
     }
 
     fn panel(&self, id: PanelId) -> &[f32] {
-        &self.storage[self.slot[id]]
+        &self.storage[id]
     }
 
     fn ensure_results(&mut self, len: usize) {
@@ -61,12 +58,11 @@ impl CpuDevice {
 
     /// Takes a panel's storage out so that it can be written while others are read.
     fn take(&mut self, id: PanelId) -> Vec<f32> {
-        std::mem::take(&mut self.storage[self.slot[id]])
+        std::mem::take(&mut self.storage[id])
     }
 
     fn put(&mut self, id: PanelId, data: Vec<f32>) {
-        let s = self.slot[id];
-        self.storage[s] = data;
+        self.storage[id] = data;
     }
 }
 
@@ -124,8 +120,7 @@ impl BlockDevice for CpuDevice {
 
     fn alloc_panel(&mut self) -> Result<PanelId> {
         self.storage.push(vec![0.0; self.op.n * self.p]);
-        self.slot.push(self.storage.len() - 1);
-        Ok(self.slot.len() - 1)
+        Ok(self.storage.len() - 1)
     }
 
     fn fill_random(&mut self, out: PanelId, seed: u32, first_col: u32) {
@@ -231,13 +226,8 @@ impl BlockDevice for CpuDevice {
     }
 
     fn upload(&mut self, panel: PanelId, data: &[f32]) -> Result<()> {
-        let s = self.slot[panel];
-        self.storage[s].copy_from_slice(data);
+        self.storage[panel].copy_from_slice(data);
         Ok(())
-    }
-
-    fn swap(&mut self, a: PanelId, b: PanelId) {
-        self.slot.swap(a, b);
     }
 
     fn adapter(&self) -> AdapterInfo {

@@ -134,7 +134,6 @@ pub struct GpuDevice {
     rows_per_group: u32,
     groups: u32,
     panels: Vec<wgpu::Buffer>,
-    slot: Vec<usize>,
     pending_params: Vec<u8>,
     pending_small: Vec<f32>,
     pending: Vec<Dispatch>,
@@ -383,7 +382,6 @@ impl GpuDevice {
             rows_per_group,
             groups,
             panels: Vec::new(),
-            slot: Vec::new(),
             pending_params: Vec::new(),
             pending_small: Vec::new(),
             pending: Vec::new(),
@@ -393,7 +391,7 @@ impl GpuDevice {
     }
 
     fn buf(&self, id: PanelId) -> &wgpu::Buffer {
-        &self.panels[self.slot[id]]
+        &self.panels[id]
     }
 
     fn push(&mut self, kernel: Kernel, params: Params, buffers: &[&wgpu::Buffer], groups: u32) {
@@ -572,9 +570,8 @@ impl BlockDevice for GpuDevice {
         });
         self.bytes += size;
         self.panels.push(buf);
-        self.slot.push(self.panels.len() - 1);
         self.check_error()?;
-        Ok(self.slot.len() - 1)
+        Ok(self.panels.len() - 1)
     }
 
     fn fill_random(&mut self, out: PanelId, seed: u32, first_col: u32) {
@@ -676,10 +673,6 @@ impl BlockDevice for GpuDevice {
         let b = self.buf(panel).clone();
         self.queue.write_buffer(&b, 0, bytemuck::cast_slice(data));
         self.check_error()
-    }
-
-    fn swap(&mut self, a: PanelId, b: PanelId) {
-        self.slot.swap(a, b);
     }
 
     fn adapter(&self) -> AdapterInfo {

@@ -134,8 +134,6 @@ pub trait BlockDevice {
     fn download(&mut self, panel: PanelId) -> Result<Vec<f32>>;
     /// Copies host data (N×P row-major) into a panel.
     fn upload(&mut self, panel: PanelId, data: &[f32]) -> Result<()>;
-    /// Exchanges the contents of two panels (a relabelling, no copy).
-    fn swap(&mut self, a: PanelId, b: PanelId);
     /// Who runs the kernels.
     fn adapter(&self) -> AdapterInfo;
     /// Bytes of device memory held (operator, panels, scratch).
