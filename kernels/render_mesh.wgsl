@@ -77,6 +77,11 @@ fn fs_main(i: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec
     } else {
         base = i.colour.rgb;
     }
+    // Alpha 0 marks faces without values (NaN: a component left out): flat grey, no curves.
+    let no_value = scene.mode.x < 1.5 && i.colour.a < 0.5;
+    if (no_value) {
+        base = i.colour.rgb;
+    }
     var n = normalize(i.normal);
     if (!front) {
         n = -n;
@@ -89,7 +94,7 @@ fn fs_main(i: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec
         let specular = pow(max(dot(n, h), 0.0), 48.0) * 0.25;
         colour = base * (0.25 + 0.75 * diffuse) + vec3<f32>(specular);
     }
-    if (lines > 0.5 && scene.mode.x < 1.5) {
+    if (lines > 0.5 && scene.mode.x < 1.5 && !no_value) {
         let f = fract(d);
         let dist = min(f, 1.0 - f) / width;
         let ink = 1.0 - clamp(dist - 0.6, 0.0, 1.0);

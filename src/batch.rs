@@ -39,7 +39,7 @@
 use crate::eigen::{Backend, EigenOptions};
 use crate::error::{Error, Result};
 use crate::field::{self, AdfOptions};
-use crate::operator::{LaplaceBeltrami, MassKind};
+use crate::operator::MassKind;
 use crate::progress::Progress;
 use crate::skeleton::{self, NodeKind, SkeletonOptions};
 use serde_json::{Value, json};
@@ -116,7 +116,7 @@ pub struct BatchOptions {
     pub jobs: usize,
     /// `(I, N)`: this run takes list indices ≡ I−1 (mod N).
     pub shard: (usize, usize),
-    /// Several components: keep the largest or fail the mesh.
+    /// Several components: keep the largest, analyse each, or fail the mesh.
     pub components: crate::mesh::Components,
     /// Split non-manifold spots (see [`crate::mesh::Prepared`]).
     pub repair: bool,
@@ -223,7 +223,6 @@ fn process(mesh_path: &Path, dir: &Path, o: &BatchOptions, threads: usize) -> Re
     std::fs::create_dir_all(dir).map_err(|e| Error::write(dir, e))?;
     let input = crate::mesh::load(mesh_path)?.prepare(o.components, o.repair)?;
     let mesh = &input.mesh;
-    let op = LaplaceBeltrami::new(mesh, MassKind::Lumped)?;
     let wants = |s: Step| o.steps.contains(&s);
     let needs_skeleton = wants(Step::Skeleton) || wants(Step::Segment);
     let mut t_min = o.ts.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -237,8 +236,9 @@ fn process(mesh_path: &Path, dir: &Path, o: &BatchOptions, threads: usize) -> Re
         threads,
         ..o.eigen.clone()
     };
-    let pairs = field::solve_for_adf(
-        &op,
+    let spectra = field::Spectra::solve(
+        mesh,
+        MassKind::Lumped,
         t_min,
         &AdfOptions::default(),
         o.backend,
@@ -248,27 +248,34 @@ fn process(mesh_path: &Path, dir: &Path, o: &BatchOptions, threads: usize) -> Re
     let solve_seconds = t0.elapsed().as_secs_f64();
     let mut figures = json!({
         "input_changes": input.notes,
+        "left_out": spectra.notes,
         "vertices": mesh.num_vertices(),
         "faces": mesh.num_faces(),
-        "eigenpairs": pairs.len(),
-        "max_relative_residual": pairs.max_residual(),
+        "components": spectra.parts.len(),
+        "lambda1": spectra.lambda1s(),
+        "eigenpairs": spectra.eigenpairs(),
+        "max_relative_residual": spectra.max_residual(),
     });
     let fields: Vec<field::AdfField> =
         o.ts.iter()
-            .map(|&t| field::adf(&pairs, t, &AdfOptions::default()))
+            .map(|&t| spectra.adf(t, &AdfOptions::default()))
             .collect::<Result<_>>()?;
     if wants(Step::Field) {
-        let (n, c) = (mesh.num_vertices(), fields.len());
+        // The input's vertex numbering (NaN where a vertex was dropped), as the CLI writes.
+        let n = input.input_vertices;
+        let mapped: Vec<Vec<f64>> = fields
+            .iter()
+            .map(|f| input.vertex_values_to_input(&f.values, f64::NAN))
+            .collect();
+        let c = mapped.len();
         if c == 1 {
-            crate::output::write_npy(&dir.join("adf.npy"), &[n], |i| fields[0].values[i])?;
+            crate::output::write_npy(&dir.join("adf.npy"), &[n], |i| mapped[0][i])?;
         } else {
-            crate::output::write_npy(&dir.join("adf.npy"), &[n, c], |i| {
-                fields[i % c].values[i / c]
-            })?;
+            crate::output::write_npy(&dir.join("adf.npy"), &[n, c], |i| mapped[i % c][i / c])?;
         }
     }
     let analysis = if needs_skeleton {
-        let a = skeleton::skeletonize(mesh, &op, &pairs, &o.skeleton, &AdfOptions::default())?;
+        let a = skeleton::skeletonize_spectra(mesh, &spectra, &o.skeleton, &AdfOptions::default())?;
         let s = &a.skeleton;
         figures["skeleton"] = json!({
             "joints": s.count(NodeKind::Joint),

@@ -35,6 +35,9 @@ pub enum Error {
     /// A request that cannot be met (k larger than the mesh, bad parameter, ...).
     #[error("{0}")]
     InvalidRequest(String),
+    /// The mesh has too few vertices for what was asked (k, or the eigenpairs a small t needs).
+    #[error("{0}")]
+    TooSmall(String),
     /// A numerical failure (factorisation, non-convergence).
     #[error("{0}")]
     Numerical(String),
@@ -79,7 +82,7 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Io { .. } | Error::Parse { .. } | Error::InvalidMesh { .. } => 3,
-            Error::InvalidRequest(_) => 4,
+            Error::InvalidRequest(_) | Error::TooSmall(_) => 4,
             Error::Device(_) => 5,
             Error::Numerical(_) | Error::Write { .. } => 1,
         }

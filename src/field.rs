@@ -20,7 +20,7 @@
 
 use crate::eigen::{self, Backend, EigenOptions, Eigenpairs};
 use crate::error::{Error, Result};
-use crate::mesh::TriMesh;
+use crate::mesh::{Component, TriMesh};
 use crate::operator::LaplaceBeltrami;
 use crate::progress::Progress;
 use serde::Serialize;
@@ -141,7 +141,7 @@ pub fn solve_for_adf(
             return Ok(pairs);
         }
         if k == n {
-            return Err(Error::InvalidRequest(format!(
+            return Err(Error::TooSmall(format!(
                 "the mesh has only {n} vertices: ADF at t = {t_min} needs more eigenpairs than exist; use a larger t or a finer mesh"
             )));
         }
@@ -171,4 +171,155 @@ pub fn feature_points(mesh: &TriMesh, values: &[f64]) -> Vec<u32> {
         })
         .map(|v| v as u32)
         .collect()
+}
+
+/// One connected component with its own operator and eigenpairs.
+pub struct SpectrumPart {
+    /// The component and its way back to the whole mesh.
+    pub component: Component,
+    /// Its Laplace–Beltrami operator.
+    pub op: LaplaceBeltrami,
+    /// Its eigenpairs; `None` when it has too few vertices for the ADF at the smallest t
+    /// (its values are then NaN, see [`Spectra::solve`]).
+    pub pairs: Option<Eigenpairs>,
+}
+
+/// A mesh's spectra, one per connected component: each component is analysed as a mesh of
+/// its own, so its own λ₁ scales its ADF. A connected mesh gives one part, equal to solving
+/// it directly.
+pub struct Spectra {
+    /// Vertices of the whole mesh.
+    pub vertices: usize,
+    /// Faces of the whole mesh.
+    pub faces: usize,
+    /// Largest component (by area) first.
+    pub parts: Vec<SpectrumPart>,
+    /// What was left out, one sentence each.
+    pub notes: Vec<String>,
+    /// Seconds building the operators.
+    pub operator_seconds: f64,
+    /// Seconds in the eigensolver.
+    pub solve_seconds: f64,
+}
+
+impl Spectra {
+    /// Solves every component for the ADF down to `t_min` (see [`solve_for_adf`]). A
+    /// component other than the largest that is too small for `t_min` is left out with a
+    /// note; the largest being too small is an error.
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve(
+        mesh: &TriMesh,
+        mass: crate::operator::MassKind,
+        t_min: f64,
+        options: &AdfOptions,
+        backend: Backend,
+        eigen_options: &EigenOptions,
+        progress: &Progress,
+    ) -> Result<Spectra> {
+        let components = mesh.connected_components();
+        let count = components.len();
+        let (mut operator_seconds, mut solve_seconds) = (0.0, 0.0);
+        let mut parts = Vec::with_capacity(count);
+        let mut notes = Vec::new();
+        for (i, component) in components.into_iter().enumerate() {
+            let t0 = std::time::Instant::now();
+            let op = LaplaceBeltrami::new(&component.mesh, mass)?;
+            operator_seconds += t0.elapsed().as_secs_f64();
+            let t1 = std::time::Instant::now();
+            let pairs = match solve_for_adf(&op, t_min, options, backend, eigen_options, progress) {
+                Ok(p) => Some(p),
+                Err(Error::TooSmall(m)) if i > 0 => {
+                    notes.push(format!(
+                        "component {} of {count} ({} vertices) left out (values NaN): {m}",
+                        i + 1,
+                        component.mesh.num_vertices()
+                    ));
+                    None
+                }
+                Err(e) if count > 1 => return Err(in_component(e, i, count)),
+                Err(e) => return Err(e),
+            };
+            solve_seconds += t1.elapsed().as_secs_f64();
+            parts.push(SpectrumPart {
+                component,
+                op,
+                pairs,
+            });
+        }
+        Ok(Spectra {
+            vertices: mesh.num_vertices(),
+            faces: mesh.num_faces(),
+            parts,
+            notes,
+            operator_seconds,
+            solve_seconds,
+        })
+    }
+
+    /// The largest component's eigenpairs (a connected mesh's only ones).
+    pub fn main(&self) -> &Eigenpairs {
+        self.parts[0]
+            .pairs
+            .as_ref()
+            .expect("the largest component is always solved")
+    }
+
+    /// The parts that were solved, with their eigenpairs.
+    pub fn solved(&self) -> impl Iterator<Item = (&SpectrumPart, &Eigenpairs)> {
+        self.parts
+            .iter()
+            .filter_map(|p| p.pairs.as_ref().map(|e| (p, e)))
+    }
+
+    /// λ₁ of every solved component, largest component first.
+    pub fn lambda1s(&self) -> Vec<f64> {
+        self.solved().map(|(_, e)| e.values[1]).collect()
+    }
+
+    /// Largest relative residual over all components.
+    pub fn max_residual(&self) -> f64 {
+        self.solved()
+            .map(|(_, e)| e.max_residual())
+            .fold(0.0, f64::max)
+    }
+
+    /// Eigenpairs computed over all components.
+    pub fn eigenpairs(&self) -> usize {
+        self.solved().map(|(_, e)| e.len()).sum()
+    }
+
+    /// ADF_t over the whole mesh, each component on its own scale (NaN where a component
+    /// was left out). `pairs_used` is the largest component's; `cluster_extended` any's.
+    pub fn adf(&self, t: f64, options: &AdfOptions) -> Result<AdfField> {
+        let mut values = vec![f64::NAN; self.vertices];
+        let mut merged: Option<AdfField> = None;
+        for (part, pairs) in self.solved() {
+            let f = adf(pairs, t, options)?;
+            for (local, &v) in part.component.vertices.iter().enumerate() {
+                values[v as usize] = f.values[local];
+            }
+            match &mut merged {
+                None => merged = Some(f),
+                Some(m) => m.cluster_extended |= f.cluster_extended,
+            }
+        }
+        let mut m = merged.expect("the largest component is always solved");
+        m.values = values;
+        Ok(m)
+    }
+}
+
+/// Prefixes "component i of n" to an error about one component.
+pub(crate) fn in_component(e: Error, i: usize, count: usize) -> Error {
+    let at = format!("component {} of {count}", i + 1);
+    match e {
+        Error::InvalidMesh { context, message } => Error::InvalidMesh {
+            context,
+            message: format!("{at}: {message}"),
+        },
+        Error::InvalidRequest(m) => Error::InvalidRequest(format!("{at}: {m}")),
+        Error::TooSmall(m) => Error::TooSmall(format!("{at}: {m}")),
+        Error::Numerical(m) => Error::Numerical(format!("{at}: {m}")),
+        other => other,
+    }
 }

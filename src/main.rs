@@ -356,7 +356,8 @@ struct SolverArgs {
     /// high-performance adapter).
     #[arg(long)]
     adapter: Option<String>,
-    /// Several connected components: keep the largest (by area) or refuse.
+    /// Several connected components: keep the largest (by area), analyse each on its own
+    /// (its own λ₁), or refuse.
     #[arg(long, value_enum, default_value = "largest")]
     components: ComponentsArg,
     /// Split non-manifold vertices and edges so the mesh becomes a manifold.
@@ -367,6 +368,7 @@ struct SolverArgs {
 #[derive(Clone, Copy, ValueEnum)]
 enum ComponentsArg {
     Largest,
+    Each,
     Error,
 }
 
@@ -399,6 +401,7 @@ impl SolverArgs {
     fn components(&self) -> mesh::Components {
         match self.components {
             ComponentsArg::Largest => mesh::Components::Largest,
+            ComponentsArg::Each => mesh::Components::Each,
             ComponentsArg::Error => mesh::Components::Error,
         }
     }
@@ -616,14 +619,54 @@ fn info(path: &Path, common: &Common) -> Result<()> {
 }
 
 struct Prepared {
-    op: LaplaceBeltrami,
-    operator_seconds: f64,
     /// The analysable mesh (`input.mesh`), how the input became it and the way back.
     input: mesh::Prepared,
+    path: PathBuf,
+    quiet: bool,
+}
+
+impl Prepared {
+    /// The spectra for the ADF down to `t_min`: one per component (see `--components`).
+    fn spectra(
+        &self,
+        t_min: f64,
+        solver: &SolverArgs,
+        progress: &Progress,
+    ) -> Result<field::Spectra> {
+        let s = field::Spectra::solve(
+            &self.input.mesh,
+            solver.mass(),
+            t_min,
+            &AdfOptions::default(),
+            solver.backend(),
+            &solver.options()?,
+            progress,
+        )?;
+        if !self.quiet {
+            for n in &s.notes {
+                eprintln!("adf: {}: {n}", self.path.display());
+            }
+        }
+        Ok(s)
+    }
+
+    /// One operator for the whole mesh: for requests that need one spectrum.
+    fn single_operator(&self, what: &str, solver: &SolverArgs) -> Result<(LaplaceBeltrami, f64)> {
+        if self.input.components > 1 {
+            return Err(Error::InvalidRequest(format!(
+                "{}: {what} needs one spectrum, but --components each kept {} components; \
+                 use --components largest (or split the mesh)",
+                self.path.display(),
+                self.input.components
+            )));
+        }
+        let t = Instant::now();
+        let op = LaplaceBeltrami::new(&self.input.mesh, solver.mass())?;
+        Ok((op, t.elapsed().as_secs_f64()))
+    }
 }
 
 fn prepare(path: &Path, solver: &SolverArgs, quiet: bool) -> Result<Prepared> {
-    let t = Instant::now();
     let loaded = mesh::load(path)?;
     let input = loaded.prepare(solver.components(), solver.repair)?;
     if !quiet {
@@ -631,25 +674,25 @@ fn prepare(path: &Path, solver: &SolverArgs, quiet: bool) -> Result<Prepared> {
             eprintln!("adf: {}: {n}", path.display());
         }
     }
-    let op = LaplaceBeltrami::new(&input.mesh, solver.mass())?;
     Ok(Prepared {
-        op,
-        operator_seconds: t.elapsed().as_secs_f64(),
         input,
+        path: path.to_path_buf(),
+        quiet,
     })
 }
 
-fn eigen_json(p: &Prepared, pairs: &Eigenpairs, solve_seconds: f64, total: f64) -> Value {
+fn eigen_json(p: &Prepared, op: &LaplaceBeltrami, pairs: &Eigenpairs, seconds: [f64; 3]) -> Value {
+    let [operator, solve, total] = seconds;
     json!({
         "vertices": p.input.mesh.num_vertices(),
         "faces": p.input.mesh.num_faces(),
         "k": pairs.len(),
         "backend": pairs.stats.backend,
-        "mass": p.op.mass.kind(),
-        "skipped_degenerate_faces": p.op.skipped_degenerate_faces,
+        "mass": op.mass.kind(),
+        "skipped_degenerate_faces": op.skipped_degenerate_faces,
         "eigenvalues": pairs.values,
         "max_relative_residual": pairs.max_residual(),
-        "seconds": { "operator": p.operator_seconds, "solve": solve_seconds, "total": total },
+        "seconds": { "operator": operator, "solve": solve, "total": total },
         "solver": pairs.stats,
         "peak_rss_bytes": peak_rss_bytes(),
         "input": input_json(p),
@@ -680,9 +723,10 @@ fn eigen_command(
     let start = Instant::now();
     let options = solver.options()?;
     let p = prepare(path, solver, common.quiet)?;
+    let (op, operator_seconds) = p.single_operator("eigen", solver)?;
     let progress = Progress::terminal(common.quiet);
     let t = Instant::now();
-    let pairs = eigen::solve(&p.op, k, solver.backend(), &options, &progress)?;
+    let pairs = eigen::solve(&op, k, solver.backend(), &options, &progress)?;
     let solve_seconds = t.elapsed().as_secs_f64();
     progress.finish();
     if let Some(dir) = out {
@@ -708,14 +752,19 @@ fn eigen_command(
     }
     let total = start.elapsed().as_secs_f64();
     if common.json {
-        print_json(&eigen_json(&p, &pairs, solve_seconds, total));
+        print_json(&eigen_json(
+            &p,
+            &op,
+            &pairs,
+            [operator_seconds, solve_seconds, total],
+        ));
     } else {
         println!(
             "{}: {} eigenpairs in {:.2} s (operator {:.2} s, solve {:.2} s), max relative residual {:.2e}",
             path.display(),
             k,
             total,
-            p.operator_seconds,
+            operator_seconds,
             solve_seconds,
             pairs.max_residual()
         );
@@ -743,8 +792,28 @@ fn eigen_command(
 
 struct FieldResult {
     fields: Vec<field::AdfField>,
-    pairs: Eigenpairs,
+    spectra: field::Spectra,
     json: Value,
+}
+
+/// Per-component figures for JSON summaries (empty for a connected mesh).
+fn components_json(spectra: &field::Spectra) -> Value {
+    if spectra.parts.len() < 2 {
+        return json!([]);
+    }
+    spectra
+        .parts
+        .iter()
+        .map(|part| {
+            json!({
+                "vertices": part.component.mesh.num_vertices(),
+                "faces": part.component.mesh.num_faces(),
+                "area": part.op.area,
+                "lambda1": part.pairs.as_ref().map(|e| e.values[1]),
+                "eigenpairs": part.pairs.as_ref().map(|e| e.len()),
+            })
+        })
+        .collect()
 }
 
 fn compute_fields(
@@ -769,49 +838,57 @@ fn compute_fields(
         ..Default::default()
     };
     let t_min = ts.iter().cloned().fold(f64::INFINITY, f64::min);
-    let t0 = Instant::now();
-    let pairs = field::solve_for_adf(
-        &p.op,
+    let spectra = field::Spectra::solve(
+        &p.input.mesh,
+        solver.mass(),
         t_min,
         &adf_options,
         solver.backend(),
         &solver.options()?,
         progress,
     )?;
-    let solve_seconds = t0.elapsed().as_secs_f64();
+    if !p.quiet {
+        for n in &spectra.notes {
+            eprintln!("adf: {}: {n}", p.path.display());
+        }
+    }
     let mut fields = Vec::new();
     let mut per_t = Vec::new();
     for &t in ts {
-        let f = field::adf(&pairs, t, &adf_options)?;
-        let n = f.values.len() as f64;
+        let f = spectra.adf(t, &adf_options)?;
+        // NaN marks components left out; the figures are over the others.
+        let known: Vec<f64> = f.values.iter().copied().filter(|v| !v.is_nan()).collect();
         let features = field::feature_points(&p.input.mesh, &f.values);
         per_t.push(json!({
             "t": t,
             "eigenpairs_used": f.pairs_used,
             "cluster_extended": f.cluster_extended,
-            "min": f.values.iter().cloned().fold(f64::INFINITY, f64::min),
-            "max": f.values.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-            "mean": f.values.iter().sum::<f64>() / n,
+            "min": known.iter().cloned().fold(f64::INFINITY, f64::min),
+            "max": known.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+            "mean": known.iter().sum::<f64>() / known.len() as f64,
             "feature_points": features,
         }));
         fields.push(f);
     }
+    let main = spectra.main();
     let json = json!({
         "vertices": p.input.mesh.num_vertices(),
         "faces": p.input.mesh.num_faces(),
         "input": input_json(p),
-        "eigenpairs_computed": pairs.len(),
-        "lambda1": pairs.values[1],
-        "max_relative_residual": pairs.max_residual(),
-        "backend": pairs.stats.backend,
+        "eigenpairs_computed": spectra.eigenpairs(),
+        "lambda1": main.values[1],
+        "max_relative_residual": spectra.max_residual(),
+        "backend": main.stats.backend,
         "delta": delta,
-        "skipped_degenerate_faces": p.op.skipped_degenerate_faces,
+        "skipped_degenerate_faces": spectra.parts.iter().map(|x| x.op.skipped_degenerate_faces).sum::<usize>(),
+        "components": components_json(&spectra),
+        "left_out": spectra.notes,
         "fields": per_t,
-        "seconds": { "operator": p.operator_seconds, "solve": solve_seconds },
+        "seconds": { "operator": spectra.operator_seconds, "solve": spectra.solve_seconds },
     });
     Ok(FieldResult {
         fields,
-        pairs,
+        spectra,
         json,
     })
 }
@@ -884,12 +961,23 @@ fn field_command(
     if common.json {
         print_json(&r.json);
     } else {
+        let l1: Vec<String> = r
+            .spectra
+            .lambda1s()
+            .iter()
+            .map(|l| format!("{l:.6e}"))
+            .collect();
         println!(
-            "{}: {} eigenpairs (λ₁ = {:.6e}), max relative residual {:.2e}",
+            "{}: {} eigenpairs (λ₁ = {}{}), max relative residual {:.2e}",
             path.display(),
-            r.pairs.len(),
-            r.pairs.values[1],
-            r.pairs.max_residual()
+            r.spectra.eigenpairs(),
+            l1.join(", "),
+            if l1.len() > 1 {
+                " for the components, largest first"
+            } else {
+                ""
+            },
+            r.spectra.max_residual()
         );
         for (f, j) in r.fields.iter().zip(r.json["fields"].as_array().unwrap()) {
             println!(
@@ -930,23 +1018,19 @@ fn demo(out: &Path, common: &Common) -> Result<()> {
     let progress = Progress::terminal(common.quiet);
     let r = compute_fields(&p, &ts, AdfOptions::default().delta, &solver, &progress)?;
     progress.finish();
-    let k = r.pairs.len();
+    let pairs = r.spectra.main();
+    let k = pairs.len();
     let n = p.input.mesh.num_vertices();
-    output::write_npy(&out.join("evals.npy"), &[k], |i| r.pairs.values[i])?;
+    output::write_npy(&out.join("evals.npy"), &[k], |i| pairs.values[i])?;
     output::write_npy(&out.join("evecs.npy"), &[n, k], |i| {
-        r.pairs.vectors[(i / k, i % k)]
+        pairs.vectors[(i / k, i % k)]
     })?;
     write_fields(&out.join("adf.ply"), &mesh_path, &p, &r.fields)?;
     write_fields(&out.join("adf.npy"), &mesh_path, &p, &r.fields)?;
     // Skeleton and segmentation (§5) from the same eigenpairs (they reach t = 1/32).
     let options = SkeletonOptions::default();
-    let analysis = skeleton::skeletonize(
-        &p.input.mesh,
-        &p.op,
-        &r.pairs,
-        &options,
-        &AdfOptions::default(),
-    )?;
+    let analysis =
+        skeleton::skeletonize_spectra(&p.input.mesh, &r.spectra, &options, &AdfOptions::default())?;
     output::write_skeleton_json(&out.join("skeleton.json"), &analysis.skeleton)?;
     output::write_skeleton_obj(&out.join("skeleton.obj"), &analysis.skeleton)?;
     output::write_seg(&out.join("segments.seg"), &analysis.face_labels)?;
@@ -1119,39 +1203,27 @@ fn run_skeleton(
     let p = prepare(path, solver, common.quiet)?;
     let progress = Progress::terminal(common.quiet);
     let t_min = *options.level_ts().last().unwrap();
-    let t0 = Instant::now();
-    let pairs = field::solve_for_adf(
-        &p.op,
-        t_min,
-        &AdfOptions::default(),
-        solver.backend(),
-        &solver.options()?,
-        &progress,
-    )?;
-    let solve_seconds = t0.elapsed().as_secs_f64();
+    let spectra = p.spectra(t_min, solver, &progress)?;
     progress.finish();
     let t1 = Instant::now();
-    let analysis = skeleton::skeletonize(
-        &p.input.mesh,
-        &p.op,
-        &pairs,
-        &options,
-        &AdfOptions::default(),
-    )
-    .map_err(|e| match e {
-        Error::InvalidMesh { message, .. } => Error::InvalidMesh {
-            context: path.display().to_string(),
-            message,
-        },
-        other => other,
-    })?;
+    let analysis =
+        skeleton::skeletonize_spectra(&p.input.mesh, &spectra, &options, &AdfOptions::default())
+            .map_err(|e| match e {
+                Error::InvalidMesh { message, .. } => Error::InvalidMesh {
+                    context: path.display().to_string(),
+                    message,
+                },
+                other => other,
+            })?;
     let s = &analysis.skeleton;
     let json = json!({
         "vertices": p.input.mesh.num_vertices(),
         "faces": p.input.mesh.num_faces(),
         "input": input_json(&p),
-        "backend": pairs.stats.backend,
-        "eigenpairs": pairs.len(),
+        "backend": spectra.main().stats.backend,
+        "eigenpairs": spectra.eigenpairs(),
+        "components": components_json(&spectra),
+        "left_out": spectra.notes,
         "levels": s.levels,
         "epsilons": s.epsilons,
         "kappa": options.kappa,
@@ -1160,9 +1232,9 @@ fn run_skeleton(
         "bones_per_level": analysis.bones_per_level,
         "loops": s.loops(),
         "segments": analysis.segments,
-        "seconds": { "operator": p.operator_seconds, "eigen": solve_seconds, "skeleton": t1.elapsed().as_secs_f64(), "total": start.elapsed().as_secs_f64() },
+        "seconds": { "operator": spectra.operator_seconds, "eigen": spectra.solve_seconds, "skeleton": t1.elapsed().as_secs_f64(), "total": start.elapsed().as_secs_f64() },
     });
-    let coarse_adf = field::adf(&pairs, options.t, &AdfOptions::default())?.values;
+    let coarse_adf = spectra.adf(options.t, &AdfOptions::default())?.values;
     Ok(SkeletonRun {
         p,
         analysis,
@@ -1322,7 +1394,8 @@ fn render_command(
     common: &Common,
 ) -> Result<()> {
     output::refuse_overwriting_input(out, &[path])?;
-    let input = mesh::load(path)?.prepare(solver.components(), solver.repair)?;
+    let p = prepare(path, solver, common.quiet)?;
+    let input = &p.input;
     let mesh = &input.mesh;
     let skel = skeleton_path.map(output::read_skeleton_json).transpose()?;
     let progress = Progress::terminal(common.quiet);
@@ -1346,20 +1419,13 @@ fn render_command(
         }
         render::Colouring::Segments(labels)
     } else {
-        let op = LaplaceBeltrami::new(mesh, solver.mass())?;
         if let Some(i) = eigenvector {
+            let (op, _) = p.single_operator("--eigenvector", solver)?;
             let pairs = eigen::solve(&op, i + 1, solver.backend(), &solver.options()?, &progress)?;
             render::Colouring::Signed(pairs.vectors.col(i).iter().copied().collect())
         } else {
-            let pairs = field::solve_for_adf(
-                &op,
-                t,
-                &AdfOptions::default(),
-                solver.backend(),
-                &solver.options()?,
-                &progress,
-            )?;
-            render::Colouring::Field(field::adf(&pairs, t, &AdfOptions::default())?.values)
+            let spectra = p.spectra(t, solver, &progress)?;
+            render::Colouring::Field(spectra.adf(t, &AdfOptions::default())?.values)
         }
     };
     progress.finish();

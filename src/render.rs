@@ -311,12 +311,17 @@ pub fn render(
                     1.0,
                 ]
             }
+            // Alpha 0: a face with a NaN value (a component left out) is drawn flat grey.
+            _ if values.is_some_and(|vals| f.iter().any(|&v| vals[v as usize].is_nan())) => {
+                [0.6, 0.6, 0.6, 0.0]
+            }
             _ => [0.75, 0.75, 0.75, 1.0],
         };
         for &v in f {
             let p = mesh.positions[v as usize];
             let value = values
                 .map(|vals| ((vals[v as usize] - range.0) / (range.1 - range.0)) as f32)
+                .filter(|x| !x.is_nan())
                 .unwrap_or(0.0);
             vertices.push(MeshVertex {
                 position: [p[0] as f32, p[1] as f32, p[2] as f32],

@@ -943,3 +943,82 @@ fn level_set_centre(
     }
     (total > 0.0).then(|| [c[0] / total, c[1] / total, c[2] / total])
 }
+
+/// [`skeletonize`] for every component of a mesh (see [`crate::field::Spectra`]), merged
+/// into one analysis of the whole mesh: node and bone ids run on from one component to the
+/// next, vertex lists are the whole mesh's, segment labels are numbered on (a component
+/// left out for being too small is one segment of its own). `levels` is the longest list of
+/// levels any component used, `epsilons` are the largest component's.
+pub fn skeletonize_spectra(
+    mesh: &TriMesh,
+    spectra: &crate::field::Spectra,
+    options: &SkeletonOptions,
+    adf_options: &crate::field::AdfOptions,
+) -> Result<Analysis> {
+    let count = spectra.parts.len();
+    let mut merged = Analysis {
+        skeleton: Skeleton {
+            nodes: Vec::new(),
+            bones: Vec::new(),
+            levels: Vec::new(),
+            epsilons: Vec::new(),
+        },
+        face_labels: vec![0; mesh.num_faces()],
+        segments: 0,
+        bones_per_level: Vec::new(),
+    };
+    for (i, part) in spectra.parts.iter().enumerate() {
+        let c = &part.component;
+        let Some(pairs) = &part.pairs else {
+            for &f in &c.faces {
+                merged.face_labels[f as usize] = merged.segments as u32;
+            }
+            merged.segments += 1;
+            continue;
+        };
+        let a = skeletonize(&c.mesh, &part.op, pairs, options, adf_options).map_err(|e| {
+            if count > 1 {
+                crate::field::in_component(e, i, count)
+            } else {
+                e
+            }
+        })?;
+        let to_mesh =
+            |v: &[u32]| -> Vec<u32> { v.iter().map(|&x| c.vertices[x as usize]).collect() };
+        let (node_base, bone_base) = (merged.skeleton.nodes.len(), merged.skeleton.bones.len());
+        let s = &mut merged.skeleton;
+        for n in a.skeleton.nodes {
+            s.nodes.push(SkeletonNode {
+                id: n.id + node_base,
+                vertices: to_mesh(&n.vertices),
+                ..n
+            });
+        }
+        for b in a.skeleton.bones {
+            s.bones.push(SkeletonBone {
+                id: b.id + bone_base,
+                from: b.from + node_base,
+                to: b.to + node_base,
+                vertices: to_mesh(&b.vertices),
+                ..b
+            });
+        }
+        if a.skeleton.levels.len() > s.levels.len() {
+            s.levels = a.skeleton.levels;
+        }
+        if i == 0 {
+            s.epsilons = a.skeleton.epsilons;
+        }
+        for (&f, &label) in c.faces.iter().zip(&a.face_labels) {
+            merged.face_labels[f as usize] = label + merged.segments as u32;
+        }
+        merged.segments += a.segments;
+        if a.bones_per_level.len() > merged.bones_per_level.len() {
+            merged.bones_per_level.resize(a.bones_per_level.len(), 0);
+        }
+        for (m, b) in merged.bones_per_level.iter_mut().zip(&a.bones_per_level) {
+            *m += b;
+        }
+    }
+    Ok(merged)
+}

@@ -158,6 +158,19 @@ fn batch_runs_resumes_and_shards() {
         &["--components", "error"],
     );
     assert_eq!((code, v["failed"].as_u64()), (Some(1), Some(1)));
+    // --components each analyses both spheres, each with its own λ₁ (4× for half the size).
+    let each = dir.path().join("each");
+    let (code, v) = batch(&two_list, &each, &["--components", "each"]);
+    assert_eq!((code, v["ok"].as_u64()), (Some(0), Some(1)));
+    let line = &log(&each)[0]["figures"];
+    assert_eq!(line["components"].as_u64(), Some(2), "{line}");
+    let l1: Vec<f64> = line["lambda1"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert!(l1[1] / l1[0] > 3.5 && l1[1] / l1[0] < 4.5, "{l1:?}");
 
     // Shards 1/2 and 2/2 cover the list exactly once.
     let (a, b) = (dir.path().join("s1"), dir.path().join("s2"));

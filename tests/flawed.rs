@@ -40,6 +40,9 @@ fn outcome(o: &Output, expect_ok: bool, what: &str) -> String {
                 let c = c.as_str().unwrap();
                 if c.starts_with("--repair") {
                     "non-manifold spots split".into()
+                } else if c.starts_with("kept all") {
+                    let n = c.split_whitespace().nth(2).unwrap();
+                    format!("each of {n} components with its own λ₁")
                 } else if c.starts_with("kept the largest") || c.starts_with("dropped") {
                     c.split(" (").next().unwrap().to_string()
                 } else if c.starts_with("open surface") {
@@ -49,6 +52,11 @@ fn outcome(o: &Output, expect_ok: bool, what: &str) -> String {
                 }
             })
             .collect();
+        let left_out = v["left_out"].as_array().map_or(0, |l| l.len());
+        let mut changes = changes;
+        if left_out > 0 {
+            changes.push(format!("{left_out} components too small, left out"));
+        }
         if changes.is_empty() {
             "ok".into()
         } else {
@@ -88,9 +96,9 @@ fn flawed_meshes_table() {
         other => panic!("unexpected file {other}"),
     };
     let mut rows = vec![
-        "| file | `adf info` | `adf field` | `adf field --repair` | `adf skeleton --repair` |"
+        "| file | `adf info` | `adf field` | `adf field --repair` | `adf field --repair --components each` | `adf skeleton --repair` |"
             .to_string(),
-        "| --- | --- | --- | --- | --- |".to_string(),
+        "| --- | --- | --- | --- | --- | --- |".to_string(),
     ];
     for f in &files {
         let name = f.file_name().unwrap().to_string_lossy().to_string();
@@ -115,11 +123,22 @@ fn flawed_meshes_table() {
         }
         let field = adf(&["field", path, "-t", "1", "--json", "--quiet"]);
         let repaired = adf(&["field", path, "-t", "1", "--repair", "--json", "--quiet"]);
+        let each = adf(&[
+            "field",
+            path,
+            "-t",
+            "1",
+            "--repair",
+            "--components",
+            "each",
+            "--json",
+            "--quiet",
+        ]);
         let skel = adf(&[
             "skeleton", path, "--repair", "--levels", "1", "--json", "--quiet",
         ]);
         // No NaN or ∞ in any field that was produced.
-        for o in [&field, &repaired] {
+        for o in [&field, &repaired, &each] {
             if o.status.success() {
                 let v: Value = serde_json::from_slice(&o.stdout).unwrap();
                 let f0 = &v["fields"][0];
@@ -134,10 +153,11 @@ fn flawed_meshes_table() {
             }
         }
         rows.push(format!(
-            "| {name} | {} | {} | {} | {} |",
+            "| {name} | {} | {} | {} | {} | {} |",
             flaws.join(", "),
             outcome(&field, field_ok, &format!("{name} field")),
             outcome(&repaired, true, &format!("{name} field --repair")),
+            outcome(&each, true, &format!("{name} field --components each")),
             outcome(&skel, skel_ok, &format!("{name} skeleton")),
         ));
     }

@@ -5,7 +5,9 @@
 //! - faces that repeat a vertex index are dropped (they have no area);
 //! - vertices no face uses are dropped;
 //! - several connected components: [`Components::Largest`] keeps the one with the largest
-//!   area (default), [`Components::Error`] refuses;
+//!   area (default), [`Components::Each`] keeps them all, each to be analysed on its own
+//!   (its own spectrum, so its own λ₁ scales its ADF; see [`TriMesh::connected_components`]),
+//!   [`Components::Error`] refuses;
 //! - non-manifold edges and vertices are an error naming the first offenders, unless
 //!   `repair` is set: every vertex is then split into one copy per *fan* of its triangles
 //!   (triangles around it connected through edges shared by exactly two triangles), which
@@ -23,8 +25,93 @@ pub enum Components {
     /// Keep the component with the largest area (the others are reported).
     #[default]
     Largest,
+    /// Keep every component; the spectral stages treat each as a mesh of its own.
+    Each,
     /// Refuse meshes with more than one component.
     Error,
+}
+
+/// One connected component of a mesh, as a mesh of its own and the way back.
+#[derive(Clone, Debug)]
+pub struct Component {
+    /// The component (vertices and faces in the parent's order).
+    pub mesh: TriMesh,
+    /// Parent vertex of each vertex of `mesh`.
+    pub vertices: Vec<u32>,
+    /// Parent face of each face of `mesh`.
+    pub faces: Vec<u32>,
+}
+
+impl TriMesh {
+    /// The connected components (faces sharing vertices), largest area first; vertices no
+    /// face uses belong to none. A connected mesh gives one component equal to itself.
+    pub fn connected_components(&self) -> Vec<Component> {
+        let n = self.num_vertices();
+        let mut parent: Vec<u32> = (0..n as u32).collect();
+        for f in &self.faces {
+            for k in 1..3 {
+                let (a, b) = (find_root(&mut parent, f[0]), find_root(&mut parent, f[k]));
+                if a != b {
+                    parent[a as usize] = b;
+                }
+            }
+        }
+        // Components numbered by their first face, so the order is deterministic.
+        let mut index_of_root: HashMap<u32, usize> = HashMap::new();
+        let mut face_lists: Vec<Vec<u32>> = Vec::new();
+        for (fi, f) in self.faces.iter().enumerate() {
+            let root = find_root(&mut parent, f[0]);
+            let next = face_lists.len();
+            let c = *index_of_root.entry(root).or_insert(next);
+            if c == face_lists.len() {
+                face_lists.push(Vec::new());
+            }
+            face_lists[c].push(fi as u32);
+        }
+        let mut local = vec![u32::MAX; n];
+        let mut parts: Vec<(f64, Component)> = face_lists
+            .into_iter()
+            .map(|faces| {
+                let mut vertices: Vec<u32> =
+                    faces.iter().flat_map(|&f| self.faces[f as usize]).collect();
+                vertices.sort_unstable();
+                vertices.dedup();
+                for (i, &v) in vertices.iter().enumerate() {
+                    local[v as usize] = i as u32;
+                }
+                let mesh = TriMesh {
+                    positions: vertices
+                        .iter()
+                        .map(|&v| self.positions[v as usize])
+                        .collect(),
+                    faces: faces
+                        .iter()
+                        .map(|&f| self.faces[f as usize].map(|v| local[v as usize]))
+                        .collect(),
+                    name: self.name.clone(),
+                };
+                (
+                    mesh.area(),
+                    Component {
+                        mesh,
+                        vertices,
+                        faces,
+                    },
+                )
+            })
+            .collect();
+        // Stable: equal areas keep the order of their first faces.
+        parts.sort_by(|a, b| b.0.total_cmp(&a.0));
+        parts.into_iter().map(|(_, c)| c).collect()
+    }
+}
+
+fn find_root(p: &mut [u32], mut x: u32) -> u32 {
+    while p[x as usize] != x {
+        p[x as usize] = p[p[x as usize] as usize];
+        x = p[x as usize];
+    }
+    x
 }
 
 /// A mesh ready for the spectral stages, with the way back to the input.
@@ -44,6 +131,8 @@ pub struct Prepared {
     pub notes: Vec<String>,
     /// Welded input vertices and the input vertex they were merged into.
     pub welded: Vec<(u32, u32)>,
+    /// Connected components of `mesh` (more than one only with [`Components::Each`]).
+    pub components: usize,
 }
 
 impl Prepared {
@@ -253,19 +342,12 @@ impl TriMesh {
             positions = source.positions.clone();
             origin = (0..source.num_vertices() as u32).collect();
         }
-        // 3. Components (by faces sharing vertices), keep the largest by area.
+        // 3. Components (by faces sharing vertices): keep the largest by area, or all.
         let nv = positions.len();
         let mut parent: Vec<u32> = (0..nv as u32).collect();
-        fn find(p: &mut [u32], mut x: u32) -> u32 {
-            while p[x as usize] != x {
-                p[x as usize] = p[p[x as usize] as usize];
-                x = p[x as usize];
-            }
-            x
-        }
         for f in &faces {
             for k in 1..3 {
-                let (a, b) = (find(&mut parent, f[0]), find(&mut parent, f[k]));
+                let (a, b) = (find_root(&mut parent, f[0]), find_root(&mut parent, f[k]));
                 if a != b {
                     parent[a as usize] = b;
                 }
@@ -278,36 +360,44 @@ impl TriMesh {
             name: self.name.clone(),
         };
         for f in &faces {
-            let root = find(&mut parent, f[0]);
+            let root = find_root(&mut parent, f[0]);
             let e = comp_area.entry(root).or_default();
             e.0 += tmp.face_area(f);
             e.1 += 1;
         }
         if comp_area.len() > 1 {
-            if components == Components::Error {
-                return Err(fail(format!(
-                    "the mesh has {} connected components; the ADF needs one (λ₁ would be 0); \
-                     --components largest keeps the largest",
+            match components {
+                Components::Error => {
+                    return Err(fail(format!(
+                        "the mesh has {} connected components; the ADF needs one (λ₁ would be 0); \
+                         --components largest keeps the largest, --components each analyses each",
+                        comp_area.len()
+                    )));
+                }
+                Components::Each => notes.push(format!(
+                    "kept all {} connected components; each gets its own spectrum (its own λ₁)",
                     comp_area.len()
-                )));
+                )),
+                Components::Largest => {
+                    let (&keep, &(area, _)) = comp_area
+                        .iter()
+                        .max_by(|a, b| a.1.0.total_cmp(&b.1.0).then(b.0.cmp(a.0)))
+                        .unwrap();
+                    let total: f64 = comp_area.values().map(|c| c.0).sum();
+                    let kept: Vec<usize> = (0..faces.len())
+                        .filter(|&i| find_root(&mut parent, faces[i][0]) == keep)
+                        .collect();
+                    notes.push(format!(
+                        "kept the largest of {} connected components ({} of {} faces, {:.1}% of the area)",
+                        comp_area.len(),
+                        kept.len(),
+                        faces.len(),
+                        100.0 * area / total
+                    ));
+                    faces = kept.iter().map(|&i| faces[i]).collect();
+                    face_origin = kept.iter().map(|&i| face_origin[i]).collect();
+                }
             }
-            let (&keep, &(area, _)) = comp_area
-                .iter()
-                .max_by(|a, b| a.1.0.total_cmp(&b.1.0).then(b.0.cmp(a.0)))
-                .unwrap();
-            let total: f64 = comp_area.values().map(|c| c.0).sum();
-            let kept: Vec<usize> = (0..faces.len())
-                .filter(|&i| find(&mut parent, faces[i][0]) == keep)
-                .collect();
-            notes.push(format!(
-                "kept the largest of {} connected components ({} of {} faces, {:.1}% of the area)",
-                comp_area.len(),
-                kept.len(),
-                faces.len(),
-                100.0 * area / total
-            ));
-            faces = kept.iter().map(|&i| faces[i]).collect();
-            face_origin = kept.iter().map(|&i| face_origin[i]).collect();
         }
         // 4. Unreferenced vertices.
         let mut used = vec![false; positions.len()];
@@ -345,7 +435,21 @@ impl TriMesh {
             faces,
             name: self.name.clone(),
         };
-        let report = mesh.check_analysable()?;
+        let report = if components == Components::Each && comp_area.len() > 1 {
+            // Each component must be analysable on its own.
+            for (i, c) in mesh.connected_components().iter().enumerate() {
+                c.mesh.check_analysable().map_err(|e| match e {
+                    Error::InvalidMesh { context, message } => Error::InvalidMesh {
+                        context,
+                        message: format!("component {} of {}: {message}", i + 1, comp_area.len()),
+                    },
+                    other => other,
+                })?;
+            }
+            mesh.report()
+        } else {
+            mesh.check_analysable()?
+        };
         if report.boundary_edges > 0 {
             notes.push(format!(
                 "open surface: {} boundary edges in {} loops get natural (Neumann) boundary conditions",
@@ -360,6 +464,11 @@ impl TriMesh {
             input_faces: self.faces.len(),
             notes,
             welded,
+            components: if components == Components::Each {
+                comp_area.len()
+            } else {
+                1
+            },
         })
     }
 }

@@ -16,7 +16,7 @@ mod clean;
 mod generate;
 mod read;
 mod topology;
-pub use clean::{Components, Prepared};
+pub use clean::{Component, Components, Prepared};
 
 pub use generate::{grid_square, icosphere, torus};
 pub use read::load;
