@@ -429,7 +429,25 @@ impl SolverArgs {
     }
 }
 
+/// Exit code after Ctrl-C or SIGTERM (the shell's 128 + SIGINT).
+const INTERRUPTED: i32 = 130;
+
 fn main() {
+    // Stop at once on Ctrl-C / SIGTERM (solves are not cancellable mid-iteration): remove
+    // the temporary files of outputs being written, so nothing half-written remains and
+    // every earlier output is as it was.
+    let _ = ctrlc::set_handler(|| {
+        let removed = adf::output::remove_unfinished_outputs();
+        eprintln!(
+            "adf: interrupted{}",
+            if removed > 0 {
+                format!(" ({removed} unfinished output(s) removed; earlier files untouched)")
+            } else {
+                String::new()
+            }
+        );
+        std::process::exit(INTERRUPTED);
+    });
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
         eprintln!("adf: error: {e}");

@@ -20,6 +20,18 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+/// Temporary files being written now, so that an interrupt can remove them.
+static UNFINISHED: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+/// Removes the temporary files of outputs still being written (for an interrupt handler: the
+/// outputs they would replace stay as they were). Returns how many were removed.
+pub fn remove_unfinished_outputs() -> usize {
+    let list = UNFINISHED.lock().unwrap_or_else(|e| e.into_inner());
+    list.iter()
+        .filter(|p| std::fs::remove_file(p).is_ok())
+        .count()
+}
+
 /// Writes `path` atomically: `write` fills a temporary file beside it, which is then renamed.
 pub fn write_atomic(
     path: &Path,
@@ -37,6 +49,10 @@ pub fn write_atomic(
         name.to_string_lossy(),
         std::process::id()
     ));
+    UNFINISHED
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push(tmp.clone());
     let result = (|| {
         let file = File::create(&tmp)?;
         let mut w = BufWriter::with_capacity(1 << 20, file);
@@ -45,6 +61,10 @@ pub fn write_atomic(
         file.sync_all()?;
         std::fs::rename(&tmp, path)
     })();
+    UNFINISHED
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .retain(|p| p != &tmp);
     if let Err(e) = result {
         let _ = std::fs::remove_file(&tmp);
         return Err(Error::write(path, e));

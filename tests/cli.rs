@@ -508,3 +508,90 @@ fn a_killed_run_leaves_the_previous_output_intact() {
         );
     }
 }
+
+/// Sends SIGINT (what Ctrl-C sends) to a child.
+fn interrupt(child: &std::process::Child) {
+    let ok = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -INT");
+}
+
+/// Hidden temporary outputs left in a folder.
+fn leftovers(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .filter(|n| n.contains(".tmp-"))
+        .collect()
+}
+
+#[test]
+fn ctrl_c_stops_at_once_and_leaves_no_partial_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("s.obj");
+    adf::output::write_obj(&mesh, &adf::mesh::icosphere(6)).unwrap();
+    let out = dir.path().join("out");
+    let run = |k: &str| {
+        Command::new(env!("CARGO_BIN_EXE_adf"))
+            .args([
+                "eigen",
+                mesh.to_str().unwrap(),
+                "-k",
+                k,
+                "--out",
+                out.to_str().unwrap(),
+                "--quiet",
+            ])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    assert!(run("10").wait().unwrap().success());
+    let evecs = out.join("evecs.npy");
+    let before = std::fs::read(&evecs).unwrap();
+    // Mid-solve: k = 400 on 40,962 vertices is far from done after a second, so exit 130
+    // without a new file shows the run stopped where it was.
+    let mut child = run("400");
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    interrupt(&child);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("adf: interrupted"));
+    assert_eq!(std::fs::read(&evecs).unwrap(), before);
+    assert!(leftovers(&out).is_empty());
+    // Mid-write: interrupt as soon as the 33 MB temporary evecs file appears; it is removed
+    // and the earlier file is untouched (if the rename won the race, the new one is whole).
+    for _ in 0..5 {
+        let mut child = run("100");
+        let tmp_seen = loop {
+            if leftovers(&out).iter().any(|n| n.starts_with(".evecs.npy")) {
+                break true;
+            }
+            if child.try_wait().unwrap().is_some() {
+                break false;
+            }
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        };
+        if tmp_seen {
+            interrupt(&child);
+        }
+        let o = child.wait_with_output().unwrap();
+        let (shape, _) = adf::output::read_npy(&evecs).expect("evecs.npy is never truncated");
+        assert!(leftovers(&out).is_empty(), "{:?}", leftovers(&out));
+        let e = String::from_utf8_lossy(&o.stderr);
+        if o.status.code() == Some(130) && e.contains("1 unfinished output(s) removed") {
+            assert_eq!(std::fs::read(&evecs).unwrap(), before);
+            return;
+        }
+        assert!(o.status.success() || o.status.code() == Some(130), "{e}");
+        if std::fs::read(&evecs).unwrap() != before {
+            assert_eq!(shape, vec![40962, 100]);
+        }
+        // Restore the earlier output for the next try.
+        std::fs::write(&evecs, &before).unwrap();
+    }
+    panic!("never caught the write in progress in five tries");
+}
