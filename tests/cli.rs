@@ -554,7 +554,7 @@ fn ctrl_c_stops_at_once_and_leaves_no_partial_files() {
     let before = std::fs::read(&evecs).unwrap();
     // Mid-solve: k = 400 on 40,962 vertices is far from done after a second, so exit 130
     // without a new file shows the run stopped where it was.
-    let mut child = run("400");
+    let child = run("400");
     std::thread::sleep(std::time::Duration::from_millis(1000));
     interrupt(&child);
     let o = child.wait_with_output().unwrap();
