@@ -595,3 +595,63 @@ fn ctrl_c_stops_at_once_and_leaves_no_partial_files() {
     }
     panic!("never caught the write in progress in five tries");
 }
+
+#[test]
+fn a_gpu_lost_mid_solve_is_a_clear_error_not_a_hang() {
+    if !common::gpu_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("s.obj");
+    adf::output::write_obj(&mesh, &adf::mesh::icosphere(4)).unwrap();
+    let out = dir.path().join("out");
+    // The device is destroyed (what a driver reset or a removed GPU does) after the 1st, 8th
+    // and 25th readback: in set-up, mid-iteration and in the refinement (the whole solve
+    // needs about 35).
+    for after in [1, 8, 25] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_adf"))
+            .args([
+                "eigen",
+                mesh.to_str().unwrap(),
+                "-k",
+                "20",
+                "--backend",
+                "gpu",
+                "--quiet",
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .env("ADF_GPU_FAULT", format!("lose-after:{after}"))
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        // A hang guard, not a timing claim: the healthy solve takes under a second.
+        let start = std::time::Instant::now();
+        while child.try_wait().unwrap().is_none() {
+            if start.elapsed().as_secs() > 120 {
+                let _ = child.kill();
+                panic!("lost device after {after} readbacks: the run hangs");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let o = child.wait_with_output().unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(5), "after {after}: {e}");
+        assert!(
+            e.contains("the device was lost mid-solve") && e.contains("use --backend cpu"),
+            "after {after}: {e}"
+        );
+        assert!(!out.join("evecs.npy").exists(), "nothing is written");
+    }
+    // Without the fault the same run succeeds (the fault, not the mesh, failed it).
+    let o = adf(&[
+        "eigen",
+        mesh.to_str().unwrap(),
+        "-k",
+        "20",
+        "--backend",
+        "gpu",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

@@ -219,7 +219,8 @@ pub fn solver<'a>(
             let config = block::gpu::GpuConfig {
                 adapter: options.adapter.clone(),
                 ..Default::default()
-            };
+            }
+            .with_fault_from_env()?;
             let dev = block::gpu::GpuDevice::new(&block::DeviceOperator::new(op)?, &config)?;
             Ok(iterative(op, dev, options, backend, tic))
         }

@@ -24,6 +24,25 @@ pub struct GpuConfig {
     pub max_workgroups_per_dim: Option<u32>,
     /// Widest panel to use (≤ 16).
     pub max_panel_width: Option<usize>,
+    /// Fault test: destroy the device after this many readbacks, as a driver reset or a
+    /// removed GPU would (also set by `ADF_GPU_FAULT=lose-after:N`, for the CLI's tests).
+    pub lose_device_after_readbacks: Option<usize>,
+}
+
+impl GpuConfig {
+    /// Reads the fault-test variable `ADF_GPU_FAULT` (`lose-after:N`); unset → no fault.
+    pub fn with_fault_from_env(mut self) -> Result<Self> {
+        if let Ok(v) = std::env::var("ADF_GPU_FAULT") {
+            let n = v
+                .strip_prefix("lose-after:")
+                .and_then(|n| n.parse().ok())
+                .ok_or_else(|| {
+                    Error::InvalidRequest(format!("ADF_GPU_FAULT must be lose-after:N, got {v:?}"))
+                })?;
+            self.lose_device_after_readbacks = Some(n);
+        }
+        Ok(self)
+    }
 }
 
 const SLOT: u64 = 512; // bytes per parameter slot (≥ size of Params, 256-aligned)
@@ -139,6 +158,8 @@ pub struct GpuDevice {
     pending: Vec<Dispatch>,
     bytes: u64,
     error: Arc<Mutex<Option<String>>>,
+    readbacks: usize,
+    lose_after: Option<usize>,
 }
 
 fn no_adapter(why: impl std::fmt::Display) -> Error {
@@ -225,11 +246,32 @@ impl GpuDevice {
         {
             let error = error.clone();
             device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
-                let mut slot = error.lock().unwrap();
+                let what = match &e {
+                    wgpu::Error::OutOfMemory { .. } => format!("out of GPU memory ({e})"),
+                    _ => e.to_string(),
+                };
+                let mut slot = error.lock().unwrap_or_else(|p| p.into_inner());
                 if slot.is_none() {
-                    *slot = Some(e.to_string());
+                    *slot = Some(what);
                 }
             }));
+        }
+        {
+            // A lost device explains every later error: it replaces whatever came first.
+            let error = error.clone();
+            device.set_device_lost_callback(move |reason, message| {
+                let why = match reason {
+                    wgpu::DeviceLostReason::Destroyed => "destroyed",
+                    _ => "driver reset or GPU removed",
+                };
+                let detail = if message.is_empty() {
+                    String::new()
+                } else {
+                    format!(": {message}")
+                };
+                *error.lock().unwrap_or_else(|p| p.into_inner()) =
+                    Some(format!("the device was lost mid-solve ({why}{detail})"));
+            });
         }
 
         let adapter_binding = limits
@@ -387,6 +429,8 @@ impl GpuDevice {
             pending: Vec::new(),
             bytes,
             error,
+            readbacks: 0,
+            lose_after: config.lose_device_after_readbacks,
         })
     }
 
@@ -464,7 +508,7 @@ impl GpuDevice {
     }
 
     fn check_error(&self) -> Result<()> {
-        if let Some(e) = self.error.lock().unwrap().take() {
+        if let Some(e) = self.error.lock().unwrap_or_else(|p| p.into_inner()).take() {
             return Err(Error::Device(format!(
                 "{} reported: {e}; use --backend cpu",
                 self.info.name
@@ -474,6 +518,10 @@ impl GpuDevice {
     }
 
     fn read_buffer(&mut self, src: &wgpu::Buffer, bytes: u64) -> Result<Vec<f32>> {
+        self.readbacks += 1;
+        if self.lose_after == Some(self.readbacks) {
+            self.device.destroy();
+        }
         self.flush();
         let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
