@@ -52,7 +52,7 @@ fn main() {
         let t = Instant::now();
         let mesh = adf::mesh::load(psb.join(format!("off/{id}.off"))).expect("mesh");
         let op = LaplaceBeltrami::new(&mesh, MassKind::Lumped).expect("operator");
-        let t_min = *options.level_ts().last().unwrap();
+        let t_min = options.t_min();
         let result = field::solve_for_adf(
             &op,
             t_min,

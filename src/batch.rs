@@ -227,7 +227,7 @@ fn process(mesh_path: &Path, dir: &Path, o: &BatchOptions, threads: usize) -> Re
     let needs_skeleton = wants(Step::Skeleton) || wants(Step::Segment);
     let mut t_min = o.ts.iter().cloned().fold(f64::INFINITY, f64::min);
     if needs_skeleton {
-        t_min = t_min.min(*o.skeleton.level_ts().last().unwrap());
+        t_min = t_min.min(o.skeleton.t_min());
     }
     if wants(Step::Render) && !wants(Step::Field) {
         t_min = t_min.min(o.ts[0]);

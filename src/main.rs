@@ -977,7 +977,9 @@ fn field_command(
         default_picture().render(&p.input.mesh, &colouring, None, solver.adapter.clone(), o)?;
     }
     if common.json {
-        print_json(&r.json);
+        let mut v = r.json.clone();
+        v["peak_rss_bytes"] = json!(peak_rss_bytes());
+        print_json(&v);
     } else {
         let l1: Vec<String> = r
             .spectra
@@ -1220,7 +1222,7 @@ fn run_skeleton(
     let options = args.options()?;
     let p = prepare(path, solver, common.quiet)?;
     let progress = Progress::terminal(common.quiet);
-    let t_min = *options.level_ts().last().unwrap();
+    let t_min = options.t_min();
     let spectra = p.spectra(t_min, solver, &progress)?;
     progress.finish();
     let t1 = Instant::now();
@@ -1280,7 +1282,9 @@ fn skeleton_command(
         output::write_skeleton_obj(o, &r.analysis.skeleton)?;
     }
     if common.json {
-        print_json(&r.json);
+        let mut v = r.json.clone();
+        v["peak_rss_bytes"] = json!(peak_rss_bytes());
+        print_json(&v);
     } else {
         let s = &r.analysis.skeleton;
         println!(
@@ -1326,7 +1330,9 @@ fn segment_command(
         output::write_ply_with_face_labels(o, &r.p.input.mesh, &r.analysis.face_labels)?;
     }
     if common.json {
-        print_json(&r.json);
+        let mut v = r.json.clone();
+        v["peak_rss_bytes"] = json!(peak_rss_bytes());
+        print_json(&v);
     } else {
         println!(
             "{}: {} segments over {} faces",

@@ -28,7 +28,7 @@
 //! ellipsoid.positions.iter_mut().for_each(|p| p[0] *= 2.5);
 //! let op = LaplaceBeltrami::new(&ellipsoid, MassKind::Lumped).unwrap();
 //! let options = SkeletonOptions::default();
-//! let t_min = *options.level_ts().last().unwrap();
+//! let t_min = options.t_min();
 //! let pairs = field::solve_for_adf(&op, t_min, &Default::default(), adf::eigen::Backend::Cpu,
 //!     &Default::default(), &adf::progress::Progress::hidden()).unwrap();
 //! let a = skeleton::skeletonize(&ellipsoid, &op, &pairs, &options, &Default::default()).unwrap();
@@ -72,6 +72,12 @@ impl SkeletonOptions {
         (0..self.levels.max(1))
             .map(|l| self.t / (1u64 << l) as f64)
             .collect()
+    }
+
+    /// The finest level's t: the eigenpairs must reach this far (see
+    /// [`crate::field::solve_for_adf`]).
+    pub fn t_min(&self) -> f64 {
+        self.t / (1u64 << (self.levels.max(1) - 1)) as f64
     }
 }
 

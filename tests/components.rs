@@ -139,7 +139,7 @@ fn skeletons_of_components_are_merged_in_the_whole_mesh() {
         (long.clone(), 0.7, 10.0),
     ]);
     let options = SkeletonOptions::default();
-    let spectra = solve(&whole, *options.level_ts().last().unwrap());
+    let spectra = solve(&whole, options.t_min());
     let a =
         skeleton::skeletonize_spectra(&whole, &spectra, &options, &AdfOptions::default()).unwrap();
     let s = &a.skeleton;
@@ -177,7 +177,7 @@ fn skeletons_of_components_are_merged_in_the_whole_mesh() {
     let op = LaplaceBeltrami::new(&long, MassKind::Lumped).unwrap();
     let pairs = field::solve_for_adf(
         &op,
-        *options.level_ts().last().unwrap(),
+        options.t_min(),
         &AdfOptions::default(),
         Backend::Cpu,
         &Default::default(),

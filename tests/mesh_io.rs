@@ -296,3 +296,98 @@ fn coincident_vertices_are_welded_and_outputs_map_back() {
     );
     assert!(back.iter().all(|v| v.is_finite()));
 }
+
+/// The topology report against a brute-force count (hash maps, no vertex rings) on random
+/// triangle soups full of boundary, non-manifold edges, bow-ties and flipped faces.
+#[test]
+fn topology_report_agrees_with_brute_force_on_random_soups() {
+    use std::collections::{HashMap, HashSet};
+    let mut state = 0x9e3779b97f4a7c15u64;
+    let mut next = |m: u32| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state % m as u64) as u32
+    };
+    for trial in 0..300 {
+        let n = 4 + next(20);
+        let faces: Vec<[u32; 3]> = (0..1 + next(40))
+            .map(|_| [next(n), next(n), next(n)])
+            .collect();
+        let positions = (0..n)
+            .map(|i| [i as f64, (i * i % 7) as f64, (i % 3) as f64])
+            .collect();
+        let m = TriMesh::new(positions, faces.clone(), "soup").unwrap();
+        let r = m.report();
+        let proper: Vec<usize> = (0..faces.len())
+            .filter(|&i| {
+                let f = faces[i];
+                f[0] != f[1] && f[1] != f[2] && f[0] != f[2]
+            })
+            .collect();
+        // Edge → (faces, directions a<b).
+        let mut edge: HashMap<(u32, u32), Vec<(usize, bool)>> = HashMap::new();
+        for &fi in &proper {
+            let f = faces[fi];
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                edge.entry((a.min(b), a.max(b))).or_default().push((fi, a < b));
+            }
+        }
+        let boundary = edge.values().filter(|v| v.len() == 1).count();
+        let nonmanifold: Vec<&(u32, u32)> = edge
+            .iter()
+            .filter(|(_, v)| v.len() > 2)
+            .map(|(e, _)| e)
+            .collect();
+        let oriented = edge
+            .values()
+            .filter(|v| v.len() == 2)
+            .all(|v| v[0].1 != v[1].1);
+        // A vertex is non-manifold when on a non-manifold edge or when its faces, joined
+        // through shared edges at it, form several groups (flood fill per vertex).
+        let on_bad_edge: HashSet<u32> = nonmanifold.iter().flat_map(|e| [e.0, e.1]).collect();
+        let mut bad_vertices = 0;
+        for v in 0..n {
+            let around: Vec<usize> = proper
+                .iter()
+                .copied()
+                .filter(|&fi| faces[fi].contains(&v))
+                .collect();
+            if around.is_empty() {
+                continue;
+            }
+            let mut seen = vec![false; around.len()];
+            let mut groups = 0;
+            for s in 0..around.len() {
+                if seen[s] {
+                    continue;
+                }
+                groups += 1;
+                let mut stack = vec![s];
+                seen[s] = true;
+                while let Some(x) = stack.pop() {
+                    for y in 0..around.len() {
+                        let shared = faces[around[x]]
+                            .iter()
+                            .filter(|&&w| w != v && faces[around[y]].contains(&w))
+                            .count();
+                        if !seen[y] && shared > 0 {
+                            seen[y] = true;
+                            stack.push(y);
+                        }
+                    }
+                }
+            }
+            if groups > 1 || on_bad_edge.contains(&v) {
+                bad_vertices += 1;
+            }
+        }
+        let what = format!("trial {trial}: {faces:?}");
+        assert_eq!(r.edges, edge.len(), "{what}");
+        assert_eq!(r.boundary_edges, boundary, "{what}");
+        assert_eq!(r.nonmanifold_edges, nonmanifold.len(), "{what}");
+        assert_eq!(r.nonmanifold_vertices, bad_vertices, "{what}");
+        assert_eq!(r.consistently_oriented, oriented, "{what}");
+    }
+}

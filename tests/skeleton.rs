@@ -14,7 +14,7 @@ use adf::skeleton::{self, Analysis, NodeKind, SkeletonOptions};
 
 fn analyse(mesh: &TriMesh, options: &SkeletonOptions) -> Analysis {
     let op = LaplaceBeltrami::new(mesh, MassKind::Lumped).unwrap();
-    let t_min = *options.level_ts().last().unwrap();
+    let t_min = options.t_min();
     let pairs = field::solve_for_adf(
         &op,
         t_min,

@@ -81,17 +81,17 @@ impl UnionFind {
 }
 
 impl TriMesh {
-    /// Measures the mesh. O(F log F).
+    /// Measures the mesh: O(F) plus a small sort per vertex ring.
     pub fn report(&self) -> MeshReport {
         let n = self.num_vertices();
         let mut referenced = vec![false; n];
         let mut repeated_index_faces = 0;
         let mut zero_area_faces = 0;
         let mut area = 0.0;
-        // Directed half-edges (a, b, face) of faces with three distinct indices.
-        let mut half_edges: Vec<(u32, u32, u32)> = Vec::with_capacity(self.faces.len() * 3);
+        // Corners per vertex of faces with three distinct indices (for the counting sort).
+        let mut offsets = vec![0usize; n + 1];
         let scale = self.bbox_diagonal();
-        for (fi, f) in self.faces.iter().enumerate() {
+        for f in &self.faces {
             for &v in f {
                 referenced[v as usize] = true;
             }
@@ -105,50 +105,106 @@ impl TriMesh {
             if a <= 1e-14 * scale * scale {
                 zero_area_faces += 1;
             }
-            for e in 0..3 {
-                half_edges.push((f[e], f[(e + 1) % 3], fi as u32));
+            for &v in f {
+                offsets[v as usize + 1] += 1;
             }
         }
-        // Group half-edges by undirected edge.
-        let mut undirected: Vec<(u32, u32, u32, bool)> = half_edges
-            .iter()
-            .map(|&(a, b, f)| (a.min(b), a.max(b), f, a < b))
-            .collect();
-        undirected.sort_unstable();
+        // Vertex → incident proper faces (counting sort, O(F)): everything about edges and
+        // fans is then read off each vertex's own small ring, never from a global sort.
+        for v in 0..n {
+            offsets[v + 1] += offsets[v];
+        }
+        let mut incident = vec![0u32; offsets[n]];
+        let mut fill = offsets.clone();
+        for (fi, f) in self.faces.iter().enumerate() {
+            if f[0] != f[1] && f[1] != f[2] && f[2] != f[0] {
+                for &v in f {
+                    incident[fill[v as usize]] = fi as u32;
+                    fill[v as usize] += 1;
+                }
+            }
+        }
+        drop(fill);
         let mut edges = 0;
         let mut boundary_edges = 0;
         let mut nonmanifold_edges = 0;
+        let mut nonmanifold_vertices = 0;
         let mut consistently_oriented = true;
-        let mut on_nonmanifold_edge = vec![false; n];
         let mut boundary_uf = UnionFind::new(n);
         let mut on_boundary = vec![false; n];
-        let mut i = 0;
-        while i < undirected.len() {
-            let (a, b) = (undirected[i].0, undirected[i].1);
-            let mut j = i;
-            while j < undirected.len() && undirected[j].0 == a && undirected[j].1 == b {
-                j += 1;
+        // (neighbour w, index of the face in the ring, v→w is the face's direction)
+        let mut spokes: Vec<(u32, u32, bool)> = Vec::new();
+        let mut parent: Vec<usize> = Vec::new();
+        fn root(p: &mut [usize], mut x: usize) -> usize {
+            while p[x] != x {
+                p[x] = p[p[x]];
+                x = p[x];
             }
-            edges += 1;
-            match j - i {
-                1 => {
-                    boundary_edges += 1;
-                    boundary_uf.union(a, b);
-                    on_boundary[a as usize] = true;
-                    on_boundary[b as usize] = true;
+            x
+        }
+        for v in 0..n {
+            let ring = &incident[offsets[v]..offsets[v + 1]];
+            if ring.is_empty() {
+                continue;
+            }
+            spokes.clear();
+            for (i, &fi) in ring.iter().enumerate() {
+                let f = self.faces[fi as usize];
+                let k = f.iter().position(|&x| x == v as u32).unwrap();
+                spokes.push((f[(k + 1) % 3], i as u32, true));
+                spokes.push((f[(k + 2) % 3], i as u32, false));
+            }
+            spokes.sort_unstable();
+            parent.clear();
+            parent.extend(0..ring.len());
+            let mut groups = ring.len();
+            let mut on_nonmanifold_edge = false;
+            let mut i = 0;
+            while i < spokes.len() {
+                let w = spokes[i].0;
+                let mut j = i;
+                while j < spokes.len() && spokes[j].0 == w {
+                    j += 1;
                 }
-                2 => {
-                    if undirected[i].3 == undirected[i + 1].3 {
-                        consistently_oriented = false;
+                let faces_on_edge = j - i;
+                // Faces sharing the edge (v, w) are one fan around v.
+                for k in i + 1..j {
+                    let (ra, rb) = (
+                        root(&mut parent, spokes[k - 1].1 as usize),
+                        root(&mut parent, spokes[k].1 as usize),
+                    );
+                    if ra != rb {
+                        parent[ra] = rb;
+                        groups -= 1;
                     }
                 }
-                _ => {
-                    nonmanifold_edges += 1;
-                    on_nonmanifold_edge[a as usize] = true;
-                    on_nonmanifold_edge[b as usize] = true;
+                if faces_on_edge > 2 {
+                    on_nonmanifold_edge = true;
                 }
+                // Each undirected edge is counted once, at its smaller end.
+                if w > v as u32 {
+                    edges += 1;
+                    match faces_on_edge {
+                        1 => {
+                            boundary_edges += 1;
+                            boundary_uf.union(v as u32, w);
+                            on_boundary[v] = true;
+                            on_boundary[w as usize] = true;
+                        }
+                        2 => {
+                            if spokes[i].2 == spokes[i + 1].2 {
+                                consistently_oriented = false;
+                            }
+                        }
+                        _ => nonmanifold_edges += 1,
+                    }
+                }
+                i = j;
             }
-            i = j;
+            // Several fans around v (a bow-tie), or v on a non-manifold edge.
+            if groups > 1 || on_nonmanifold_edge {
+                nonmanifold_vertices += 1;
+            }
         }
         let boundary_loops = {
             let mut roots: Vec<u32> = (0..n as u32)
@@ -159,60 +215,6 @@ impl TriMesh {
             roots.dedup();
             roots.len()
         };
-        // A vertex is non-manifold when its incident faces fall into several fans: faces
-        // around v are joined when they share an edge (v, w); more than one group is a bow-tie.
-        let mut corners: Vec<(u32, u32, u32)> = Vec::with_capacity(self.faces.len() * 6);
-        for (fi, f) in self.faces.iter().enumerate() {
-            if f[0] != f[1] && f[1] != f[2] && f[2] != f[0] {
-                for e in 0..3 {
-                    let (v, a, b) = (f[e], f[(e + 1) % 3], f[(e + 2) % 3]);
-                    corners.push((v, a, fi as u32));
-                    corners.push((v, b, fi as u32));
-                }
-            }
-        }
-        corners.sort_unstable();
-        let mut nonmanifold_vertices = 0;
-        let mut i = 0;
-        let mut local: Vec<u32> = Vec::new();
-        let mut parent: Vec<usize> = Vec::new();
-        while i < corners.len() {
-            let v = corners[i].0;
-            let mut j = i;
-            while j < corners.len() && corners[j].0 == v {
-                j += 1;
-            }
-            let ring = &corners[i..j];
-            local.clear();
-            local.extend(ring.iter().map(|c| c.2));
-            local.sort_unstable();
-            local.dedup();
-            parent.clear();
-            parent.extend(0..local.len());
-            fn root(p: &mut [usize], mut x: usize) -> usize {
-                while p[x] != x {
-                    p[x] = p[p[x]];
-                    x = p[x];
-                }
-                x
-            }
-            let mut groups = local.len();
-            for w in ring.windows(2) {
-                if w[0].1 == w[1].1 {
-                    let a = local.binary_search(&w[0].2).unwrap();
-                    let b = local.binary_search(&w[1].2).unwrap();
-                    let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
-                    if ra != rb {
-                        parent[ra] = rb;
-                        groups -= 1;
-                    }
-                }
-            }
-            if groups > 1 || on_nonmanifold_edge[v as usize] {
-                nonmanifold_vertices += 1;
-            }
-            i = j;
-        }
         // Face-connected components via shared vertices.
         let mut vuf = UnionFind::new(n);
         for f in &self.faces {
