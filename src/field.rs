@@ -141,8 +141,24 @@ pub fn solve_for_adf(
             return Ok(pairs);
         }
         if k == n {
+            // Every pair is known: the cut must stay below the largest eigenvalue.
+            let lambda1 = pairs.values.get(1).copied().unwrap_or(0.0);
+            let largest = pairs.values.last().copied().unwrap_or(0.0);
+            let possible = if lambda1 > 0.0 && largest > lambda1 {
+                // Three significant digits, rounded up (so the t printed does work).
+                let t = 1.01 * lambda1 * (1.0 / options.delta).ln() / largest;
+                let exponent = t.log10().floor() as i32 - 2;
+                let unit = 10f64.powi(exponent);
+                format!(
+                    "; the smallest t these {n} eigenpairs support is about {:.*}",
+                    (-exponent).max(0) as usize,
+                    (t / unit).ceil() * unit
+                )
+            } else {
+                String::new()
+            };
             return Err(Error::TooSmall(format!(
-                "the mesh has only {n} vertices: ADF at t = {t_min} needs more eigenpairs than exist; use a larger t or a finer mesh"
+                "the mesh has only {n} vertices: ADF at t = {t_min} needs more eigenpairs than exist{possible}; use a larger t or a finer mesh"
             )));
         }
         let lambda1 = pairs.values[1].max(f64::MIN_POSITIVE);

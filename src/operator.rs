@@ -2,7 +2,13 @@
 //!
 //! Conventions: `L_ij = −½(cot α_ij + cot β_ij)` for each edge ij (α, β the angles opposite
 //! it), `L_ii = −Σ_j L_ij`, so `L` is symmetric positive semi-definite with `L·1 = 0`; open
-//! boundaries get natural (Neumann) conditions. `M` is the barycentric lumped mass (a third
+//! boundaries get natural (Neumann) conditions. Cotangents and areas are computed from edge
+//! lengths; where some triangle is degenerate or a sliver (its triangle inequality holds by
+//! less than ε = 10⁻⁶ × the mean edge length), every edge length is first increased by the
+//! same δ ≤ ε so that all triangles satisfy it by at least ε — the *intrinsic mollification*
+//! of Sharp & Crane, "A Laplacian for Nonmanifold Triangle Meshes" (SGP 2020). Every triangle
+//! then has positive area and bounded cotangents (|cot| ≲ √(mean edge / ε) ≈ 10³), `L` stays
+//! positive semi-definite, no NaN or ∞ can arise, and meshes without slivers are untouched. `M` is the barycentric lumped mass (a third
 //! of each incident triangle's area per vertex) or the consistent P1 FEM mass. The
 //! generalised problem `L φ = λ M φ` then has, on the unit sphere, eigenvalues → l(l+1).
 //!
@@ -18,7 +24,7 @@
 //! ```
 
 use crate::error::{Error, Result};
-use crate::mesh::{TriMesh, cross, dot, norm, sub};
+use crate::mesh::{TriMesh, norm, sub};
 use serde::Serialize;
 
 /// Which mass matrix to build.
@@ -141,33 +147,68 @@ pub struct LaplaceBeltrami {
     pub mass: Mass,
     /// Total area (Σ M).
     pub area: f64,
-    /// Triangles that contributed nothing because their area is zero to rounding.
-    pub skipped_degenerate_faces: usize,
+    /// Triangles whose triangle inequality held by less than ε (slivers, zero-area faces).
+    pub mollified_faces: usize,
+    /// δ added to every edge length (0 when no triangle needed it).
+    pub mollification: f64,
+}
+
+/// ε of the mollification, relative to the mean edge length (Sharp & Crane's default).
+pub const MOLLIFY_EPSILON: f64 = 1e-6;
+
+/// Edge lengths of a face: `l[k]` is the length of the edge opposite corner k.
+fn opposite_lengths(mesh: &TriMesh, f: &[u32; 3]) -> [f64; 3] {
+    let p = f.map(|v| mesh.positions[v as usize]);
+    [0, 1, 2].map(|k| norm(sub(p[(k + 2) % 3], p[(k + 1) % 3])))
+}
+
+/// Area from edge lengths (Kahan's stable Heron formula).
+fn heron(l: [f64; 3]) -> f64 {
+    let mut s = l;
+    s.sort_by(|a, b| b.total_cmp(a));
+    let [a, b, c] = s;
+    let q = (a + (b + c)) * (c - (a - b)) * (c + (a - b)) * (a + (b - c));
+    0.25 * q.max(0.0).sqrt()
 }
 
 impl LaplaceBeltrami {
-    /// Builds L and M for a mesh. Degenerate (zero-area) triangles contribute nothing to
-    /// either matrix, so no NaN or ∞ can enter; a vertex left with zero mass is an error.
+    /// Builds L and M for a mesh, mollifying slivers and zero-area triangles (module docs).
+    /// A vertex left with zero mass is an error.
     pub fn new(mesh: &TriMesh, mass: MassKind) -> Result<Self> {
         let n = mesh.num_vertices();
-        let scale = mesh.bbox_diagonal();
         let mut lt: Vec<(u32, u32, f64)> = Vec::with_capacity(mesh.faces.len() * 12);
         let mut mt: Vec<(u32, u32, f64)> = Vec::new();
         let mut lumped = vec![0.0; n];
-        let mut skipped = 0;
+        // Mollification: the smallest δ giving every triangle a margin of at least ε.
+        let (mut sum, mut count) = (0.0, 0usize);
         for f in &mesh.faces {
-            let p = f.map(|v| mesh.positions[v as usize]);
-            let double_area = norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
-            if !(double_area > 1e-14 * scale * scale) {
-                skipped += 1;
+            let l = opposite_lengths(mesh, f);
+            sum += l.iter().sum::<f64>();
+            count += 3;
+        }
+        let epsilon = MOLLIFY_EPSILON * sum / count.max(1) as f64;
+        let (mut delta, mut mollified) = (0.0f64, 0);
+        for f in &mesh.faces {
+            let l = opposite_lengths(mesh, f);
+            let margin = (0..3)
+                .map(|k| l[(k + 1) % 3] + l[(k + 2) % 3] - l[k])
+                .fold(f64::INFINITY, f64::min);
+            if margin < epsilon {
+                mollified += 1;
+                delta = delta.max(epsilon - margin);
+            }
+        }
+        for f in &mesh.faces {
+            let l = opposite_lengths(mesh, f).map(|x| x + delta);
+            let area = heron(l);
+            if !(area > 0.0) {
+                // Only when every edge of the mesh has length 0 (ε = 0): nothing to add.
                 continue;
             }
-            let area = 0.5 * double_area;
             for k in 0..3 {
-                // Angle at corner k is opposite edge (i, j).
+                // The angle at corner k is opposite edge (i, j), of length l[k].
                 let (i, j) = ((k + 1) % 3, (k + 2) % 3);
-                let (u, v) = (sub(p[i], p[k]), sub(p[j], p[k]));
-                let cot = dot(u, v) / norm(cross(u, v)).max(1e-300);
+                let cot = (l[i] * l[i] + l[j] * l[j] - l[k] * l[k]) / (4.0 * area);
                 let w = 0.5 * cot;
                 let (a, b) = (f[i], f[j]);
                 lt.push((a, b, -w));
@@ -201,7 +242,8 @@ impl LaplaceBeltrami {
             stiffness: CsrMatrix::from_triplets(n, lt),
             mass,
             area,
-            skipped_degenerate_faces: skipped,
+            mollified_faces: mollified,
+            mollification: delta,
         })
     }
 

@@ -191,7 +191,26 @@ fn bad_input_exits_non_zero_with_a_one_line_message() {
     expect_error(
         &["field", tiny.to_str().unwrap(), "-t", "0.001"],
         4,
-        &["only 42 vertices", "larger t"],
+        &[
+            "only 42 vertices",
+            "larger t",
+            "smallest t these 42 eigenpairs support",
+        ],
+    );
+    // … and the t it names does work.
+    let o = adf(&["field", tiny.to_str().unwrap(), "-t", "0.001", "--quiet"]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    let t_ok = e
+        .split("support is about ")
+        .nth(1)
+        .and_then(|r| r.split(';').next())
+        .unwrap()
+        .to_string();
+    let o = adf(&["field", tiny.to_str().unwrap(), "-t", &t_ok, "--quiet"]);
+    assert!(
+        o.status.success(),
+        "t = {t_ok}: {}",
+        String::from_utf8_lossy(&o.stderr)
     );
     let wrong_ext = d.join("out.txt");
     expect_error(

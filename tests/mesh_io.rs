@@ -331,7 +331,9 @@ fn topology_report_agrees_with_brute_force_on_random_soups() {
             let f = faces[fi];
             for k in 0..3 {
                 let (a, b) = (f[k], f[(k + 1) % 3]);
-                edge.entry((a.min(b), a.max(b))).or_default().push((fi, a < b));
+                edge.entry((a.min(b), a.max(b)))
+                    .or_default()
+                    .push((fi, a < b));
             }
         }
         let boundary = edge.values().filter(|v| v.len() == 1).count();

@@ -626,6 +626,16 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
         let residuals = super::relative_residuals(op, &values, x.as_ref());
         t.residual += tic.elapsed().as_secs_f64();
         progress.finish();
+        // A clear failure rather than a wrong answer: far above the target means the f32
+        // iteration could not resolve this operator (the returned residuals show the rest).
+        let worst = residuals.iter().cloned().fold(0.0, f64::max);
+        if !(worst <= 100.0 * tol) {
+            return Err(Error::Numerical(format!(
+                "the filtered subspace iteration reached a relative residual of {worst:.1e}, \
+                 far above its target {tol:.0e} (an operator too ill-conditioned for f32); \
+                 use --backend cpu"
+            )));
+        }
         let stats = SolveStats {
             backend: self.backend.name().into(),
             method: "Chebyshev-filtered subspace iteration (f32 block kernels, f64 Rayleigh-Ritz, mixed-precision refinement)".into(),

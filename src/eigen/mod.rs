@@ -267,7 +267,7 @@ pub(crate) fn check_k(op: &LaplaceBeltrami, k: usize) -> Result<()> {
         return Err(Error::InvalidRequest("k must be at least 1".into()));
     }
     if k > op.n() {
-        return Err(Error::InvalidRequest(format!(
+        return Err(Error::TooSmall(format!(
             "asked for {k} eigenpairs but the mesh has only {} vertices (at most {} are possible)",
             op.n(),
             op.n()
