@@ -200,10 +200,44 @@ fn bad_files_give_clear_errors() {
         ("garbage.ply", b"\x89PNG\r\n\x1a\n\xff\xfe", "not a PLY file"),
         ("latin1.off", b"OFF\n3 1 0\n0 0 0\n1 \xe9 0\n0 1 0\n3 0 1 2\n", "not a number"),
         ("mesh.stl", b"solid x\n", "unknown mesh format"),
+        ("huge.off", b"OFF\n4000000000 4000000000 0\n0 0 0\n", "declare"),
+        ("hugeascii.ply", b"ply\nformat ascii 1.0\nelement vertex 4000000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n", "declare"),
+        ("bigindex.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 99999999999999999999\n", "line 4"),
+        ("negindex.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -7\n", "line 4"),
+        ("binary.obj", b"\x00\x01\x02\xff\xfe\n\x7fELF", "no vertices"),
     ];
     for (name, bytes, expect) in cases {
         let e = load_err(d, name, bytes);
         assert!(e.contains(expect), "{name}: expected '{expect}' in '{e}'");
+    }
+    // The other readers: segmentations and skeletons.
+    let seg_cases: &[(&str, &[u8], &str)] = &[
+        ("word.seg", b"0\n1\nx\n", "line 3"),
+        ("neg.seg", b"0\n-1\n", "line 2"),
+        ("big.seg", b"0\n99999999999\n", "line 2"),
+        ("latin1.seg", b"0\n\xe9\n", "invalid UTF-8"),
+        ("empty.seg", b"", "no labels"),
+    ];
+    for (name, bytes, expect) in seg_cases {
+        let path = write(d, name, bytes);
+        let e = output::read_seg(&path).unwrap_err().to_string();
+        assert!(
+            e.contains(name) && e.contains(expect),
+            "{name}: expected '{expect}' in '{e}'"
+        );
+    }
+    let skel_cases: &[(&str, &[u8], &str)] = &[
+        ("dangling.json", br#"{"nodes":[],"bones":[{"id":0,"from":0,"to":3,"polyline":[],"vertices":[],"t":1.0}],"levels":[1.0],"epsilons":[0.1]}"#, "node"),
+        ("trunc.json", br#"{"nodes":[{"id":0,"#, "EOF"),
+        ("binary.json", b"\xff\xfe\x00", "expected value"),
+    ];
+    for (name, bytes, expect) in skel_cases {
+        let path = write(d, name, bytes);
+        let e = output::read_skeleton_json(&path).unwrap_err().to_string();
+        assert!(
+            e.contains(name) && e.contains(expect),
+            "{name}: expected '{expect}' in '{e}'"
+        );
     }
     let missing = mesh::load(d.join("missing.obj")).unwrap_err().to_string();
     assert!(
