@@ -222,7 +222,6 @@ impl Spectra {
     /// Solves every component for the ADF down to `t_min` (see [`solve_for_adf`]). A
     /// component other than the largest that is too small for `t_min` is left out with a
     /// note; the largest being too small is an error.
-    #[allow(clippy::too_many_arguments)]
     pub fn solve(
         mesh: &TriMesh,
         mass: crate::operator::MassKind,

@@ -648,6 +648,7 @@ impl Prepared {
     fn spectra(
         &self,
         t_min: f64,
+        adf_options: &AdfOptions,
         solver: &SolverArgs,
         progress: &Progress,
     ) -> Result<field::Spectra> {
@@ -655,7 +656,7 @@ impl Prepared {
             &self.input.mesh,
             solver.mass(),
             t_min,
-            &AdfOptions::default(),
+            adf_options,
             solver.backend(),
             &solver.options()?,
             progress,
@@ -857,20 +858,7 @@ fn compute_fields(
         ..Default::default()
     };
     let t_min = ts.iter().cloned().fold(f64::INFINITY, f64::min);
-    let spectra = field::Spectra::solve(
-        &p.input.mesh,
-        solver.mass(),
-        t_min,
-        &adf_options,
-        solver.backend(),
-        &solver.options()?,
-        progress,
-    )?;
-    if !p.quiet {
-        for n in &spectra.notes {
-            eprintln!("adf: {}: {n}", p.path.display());
-        }
-    }
+    let spectra = p.spectra(t_min, &adf_options, solver, progress)?;
     let mut fields = Vec::new();
     let mut per_t = Vec::new();
     for &t in ts {
@@ -1224,7 +1212,7 @@ fn run_skeleton(
     let p = prepare(path, solver, common.quiet)?;
     let progress = Progress::terminal(common.quiet);
     let t_min = options.t_min();
-    let spectra = p.spectra(t_min, solver, &progress)?;
+    let spectra = p.spectra(t_min, &AdfOptions::default(), solver, &progress)?;
     progress.finish();
     let t1 = Instant::now();
     let analysis =
@@ -1449,7 +1437,7 @@ fn render_command(
             let pairs = eigen::solve(&op, i + 1, solver.backend(), &solver.options()?, &progress)?;
             render::Colouring::Signed(pairs.vectors.col(i).iter().copied().collect())
         } else {
-            let spectra = p.spectra(t, solver, &progress)?;
+            let spectra = p.spectra(t, &AdfOptions::default(), solver, &progress)?;
             render::Colouring::Field(spectra.adf(t, &AdfOptions::default())?.values)
         }
     };

@@ -482,6 +482,18 @@ fn render_and_png_shortcuts() {
     );
 }
 
+/// `adf eigen MESH -k K --out OUT --quiet` in the background (stderr captured).
+fn spawn_eigen(mesh: &Path, out: &Path, k: &str) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_adf"))
+        .arg("eigen")
+        .arg(mesh)
+        .args(["-k", k, "--quiet", "--out"])
+        .arg(out)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
 #[test]
 fn a_killed_run_leaves_the_previous_output_intact() {
     // evecs.npy of a 40,962-vertex sphere at k = 100 is 33 MB: kills at several moments,
@@ -490,20 +502,7 @@ fn a_killed_run_leaves_the_previous_output_intact() {
     let mesh = dir.path().join("s.obj");
     adf::output::write_obj(&mesh, &adf::mesh::icosphere(6)).unwrap();
     let out = dir.path().join("out");
-    let run = |k: &str| {
-        Command::new(env!("CARGO_BIN_EXE_adf"))
-            .args([
-                "eigen",
-                mesh.to_str().unwrap(),
-                "-k",
-                k,
-                "--out",
-                out.to_str().unwrap(),
-                "--quiet",
-            ])
-            .spawn()
-            .unwrap()
-    };
+    let run = |k: &str| spawn_eigen(&mesh, &out, k);
     assert!(run("20").wait().unwrap().success());
     let evecs = out.join("evecs.npy");
     let before = std::fs::read(&evecs).unwrap();
@@ -553,21 +552,7 @@ fn ctrl_c_stops_at_once_and_leaves_no_partial_files() {
     let mesh = dir.path().join("s.obj");
     adf::output::write_obj(&mesh, &adf::mesh::icosphere(6)).unwrap();
     let out = dir.path().join("out");
-    let run = |k: &str| {
-        Command::new(env!("CARGO_BIN_EXE_adf"))
-            .args([
-                "eigen",
-                mesh.to_str().unwrap(),
-                "-k",
-                k,
-                "--out",
-                out.to_str().unwrap(),
-                "--quiet",
-            ])
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap()
-    };
+    let run = |k: &str| spawn_eigen(&mesh, &out, k);
     assert!(run("10").wait().unwrap().success());
     let evecs = out.join("evecs.npy");
     let before = std::fs::read(&evecs).unwrap();
