@@ -7,18 +7,8 @@
 // (s = θ) and the refinement recurrence (γ ≠ 0). One invocation per (row, 4 columns).
 // CPU twin: src/eigen/block/cpu.rs `cheb_step_rows`.
 
-struct Params {
-    n: u32,
-    p: u32,
-    count: u32, // rows · P/4
-    flags: u32, // bit 0: add γ·r, bit 1: add β·out
-    a0: u32,
-    a1: u32,
-    a2: u32,
-    a3: u32,
-    // coef[q] = α, coef[4 + q] = s, coef[8 + q] = γ, coef[12 + q] = β for columns 4q..4q+3.
-    coef: array<vec4<f32>, 16>,
-}
+// Params (params.wgsl): count = rows · P/4; flags bit 0: add γ·r, bit 1: add β·out;
+// coef[q] = α, coef[4 + q] = s, coef[8 + q] = γ, coef[12 + q] = β for columns 4q..4q+3.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> row_ptr: array<u32>;
@@ -36,7 +26,7 @@ fn main(
     @builtin(local_invocation_index) lid: u32,
 ) {
     // Dispatches wider than 65,535 workgroups fold into y.
-    let t = (wid.y * nwg.x + wid.x) * 256u + lid;
+    let t = (flat_workgroup(wid, nwg)) * 256u + lid;
     if (t >= params.count) {
         return;
     }

@@ -6,17 +6,7 @@
 // so that reduce.wgsl serves both.
 // CPU twin: src/eigen/block/cpu.rs `column_norms`.
 
-struct Params {
-    n: u32,
-    p: u32,
-    count: u32, // number of workgroups
-    flags: u32,
-    a0: u32,    // rows per workgroup
-    a1: u32,
-    a2: u32,
-    a3: u32,
-    coef: array<vec4<f32>, 16>,
-}
+// Params (params.wgsl): count = number of workgroups, a0 = rows per workgroup.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> mass: array<f32>;
@@ -33,7 +23,7 @@ fn main(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let g = wid.y * nwg.x + wid.x;
+    let g = flat_workgroup(wid, nwg);
     if (g >= params.count) {
         return;
     }

@@ -4,17 +4,7 @@
 // sums of these. One invocation per (row, 4 output columns).
 // CPU twin: src/eigen/block/cpu.rs `combine`.
 
-struct Params {
-    n: u32,
-    p: u32,
-    count: u32, // rows · P/4
-    flags: u32, // bit 1: add β·out
-    a0: u32,
-    a1: u32,
-    a2: u32,
-    a3: u32,
-    coef: array<vec4<f32>, 16>, // coef[0].w = β
-}
+// Params (params.wgsl): count = rows · P/4; flags bit 1: add β·out; coef[0].w = β.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
@@ -27,7 +17,7 @@ fn main(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let t = (wid.y * nwg.x + wid.x) * 256u + lid;
+    let t = (flat_workgroup(wid, nwg)) * 256u + lid;
     if (t >= params.count) {
         return;
     }

@@ -2,17 +2,7 @@
 // (seed, global column a1 + c, row), so any backend and any panel split gives the same
 // start block. CPU twin: src/eigen/block/cpu.rs `random_value`.
 
-struct Params {
-    n: u32,
-    p: u32,
-    count: u32,
-    flags: u32,
-    a0: u32, // seed
-    a1: u32, // global index of the panel's first column
-    a2: u32,
-    a3: u32,
-    coef: array<vec4<f32>, 16>,
-}
+// Params (params.wgsl): a0 = seed, a1 = global index of the panel's first column.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read_write> out: array<f32>;
@@ -29,7 +19,7 @@ fn main(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let t = (wid.y * nwg.x + wid.x) * 256u + lid;
+    let t = (flat_workgroup(wid, nwg)) * 256u + lid;
     if (t >= params.count) {
         return;
     }

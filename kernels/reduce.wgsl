@@ -4,17 +4,8 @@
 // afterwards), so the f32 error grows with 64 + groups/64 terms, not with N rows.
 // CPU twin: src/eigen/block/cpu.rs (the Gram and norm twins sum in f64).
 
-struct Params {
-    n: u32,
-    p: u32,
-    count: u32, // entries = a2 · P
-    flags: u32,
-    a0: u32,    // groups
-    a1: u32,    // offset in results
-    a2: u32,    // rows of the tile used (P for Gram, 2 for norms)
-    a3: u32,
-    coef: array<vec4<f32>, 16>,
-}
+// Params (params.wgsl): count = entries = a2 · P, a0 = groups, a1 = offset in results,
+// a2 = rows of the tile used (P for Gram, 2 for norms).
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> partials: array<f32>;
@@ -26,7 +17,7 @@ fn main(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let t = (wid.y * nwg.x + wid.x) * 256u + lid;
+    let t = (flat_workgroup(wid, nwg)) * 256u + lid;
     if (t >= params.count) {
         return;
     }

@@ -19,11 +19,16 @@ fn every_kernel_parses_and_validates_with_naga() {
         .filter_map(|e| e.ok())
         .filter(|e| e.path().extension().is_some_and(|x| x == "wgsl"))
         .count();
+    // params.wgsl is the header every compute kernel is loaded with, not a kernel itself.
     assert_eq!(
         on_disk,
-        sources.len(),
+        sources.len() + 1,
         "every kernels/*.wgsl is used by the GPU device"
     );
+    let header = include_str!("../kernels/params.wgsl");
+    for (name, src) in kernel_sources() {
+        assert!(src.starts_with(header), "{name} is loaded with params.wgsl");
+    }
     for (name, src) in sources {
         let module = naga::front::wgsl::parse_str(src)
             .unwrap_or_else(|e| panic!("{name}.wgsl: {}", e.emit_to_string(src)));

@@ -72,46 +72,53 @@ enum Kernel {
     FillRandom,
 }
 
+/// A compute kernel's source with the shared `kernels/params.wgsl` in front.
+macro_rules! with_params {
+    ($file:literal) => {
+        concat!(include_str!("../../../kernels/params.wgsl"), include_str!($file))
+    };
+}
+
 const KERNELS: [(Kernel, &str, &str, &[Access]); 6] = [
     (
         Kernel::ChebStep,
         "cheb_step",
-        include_str!("../../../kernels/cheb_step.wgsl"),
+        with_params!("../../../kernels/cheb_step.wgsl"),
         &[R, R, R, R, R, R, W],
     ),
     (
         Kernel::Combine,
         "combine",
-        include_str!("../../../kernels/combine.wgsl"),
+        with_params!("../../../kernels/combine.wgsl"),
         &[R, R, W],
     ),
     (
         Kernel::Gram,
         "gram",
-        include_str!("../../../kernels/gram.wgsl"),
+        with_params!("../../../kernels/gram.wgsl"),
         &[R, R, R, W],
     ),
     (
         Kernel::ColumnNorms,
         "column_norms",
-        include_str!("../../../kernels/column_norms.wgsl"),
+        with_params!("../../../kernels/column_norms.wgsl"),
         &[R, R, R, W],
     ),
     (
         Kernel::Reduce,
         "reduce",
-        include_str!("../../../kernels/reduce.wgsl"),
+        with_params!("../../../kernels/reduce.wgsl"),
         &[R, W],
     ),
     (
         Kernel::FillRandom,
         "fill_random",
-        include_str!("../../../kernels/fill_random.wgsl"),
+        with_params!("../../../kernels/fill_random.wgsl"),
         &[W],
     ),
 ];
 
-/// Every kernel's WGSL source by name, for validation tests.
+/// Every kernel's WGSL source by name (with `params.wgsl` in front), for validation tests.
 pub fn kernel_sources() -> Vec<(&'static str, &'static str)> {
     KERNELS.iter().map(|k| (k.1, k.2)).collect()
 }
