@@ -218,7 +218,13 @@ fn is_complete(dir: &Path, mesh: &Path, steps: &[Step]) -> bool {
 }
 
 /// Runs the pipeline for one mesh into `dir`; returns key figures for the log.
-fn process(mesh_path: &Path, dir: &Path, o: &BatchOptions, threads: usize) -> Result<Value> {
+fn process(
+    mesh_path: &Path,
+    dir: &Path,
+    o: &BatchOptions,
+    threads: usize,
+    renderer: &mut Option<crate::render::Renderer>,
+) -> Result<Value> {
     let t0 = Instant::now();
     std::fs::create_dir_all(dir).map_err(|e| Error::write(dir, e))?;
     let input = crate::mesh::load(mesh_path)?.prepare(o.components, o.repair)?;
@@ -301,14 +307,18 @@ fn process(mesh_path: &Path, dir: &Path, o: &BatchOptions, threads: usize) -> Re
         None
     };
     if wants(Step::Render) {
-        use crate::render::{self, Colouring, RenderOptions};
+        use crate::render::{self, Colouring, RenderOptions, Renderer};
         let mut ro = RenderOptions::default();
         ro.set_view("60,20")?;
+        if renderer.is_none() {
+            *renderer = Some(Renderer::new(o.eigen.adapter.clone())?);
+        }
+        let r = renderer.as_ref().unwrap();
         let skel = analysis.as_ref().map(|a| &a.skeleton);
-        let img = render::render(mesh, &Colouring::Field(fields[0].values.clone()), skel, &ro)?;
+        let img = r.render(mesh, &Colouring::Field(fields[0].values.clone()), skel, &ro)?;
         render::write_png(&dir.join("adf.png"), &img)?;
         if let (Some(a), true) = (&analysis, wants(Step::Segment)) {
-            let img = render::render(mesh, &Colouring::Segments(a.face_labels.clone()), skel, &ro)?;
+            let img = r.render(mesh, &Colouring::Segments(a.face_labels.clone()), skel, &ro)?;
             render::write_png(&dir.join("segments.png"), &img)?;
         }
     }
@@ -355,6 +365,8 @@ pub fn run(
     std::thread::scope(|scope| {
         for _ in 0..jobs {
             scope.spawn(|| {
+                // One render device per job, opened at its first picture.
+                let mut renderer: Option<crate::render::Renderer> = None;
                 loop {
                     let k = next.fetch_add(1, Ordering::SeqCst);
                     let Some(&idx) = mine.get(k) else { break };
@@ -367,7 +379,7 @@ pub fn run(
                         let _ = std::fs::remove_file(dir.join("done.json"));
                         // A panic inside one mesh's pipeline is that mesh's error, not the batch's.
                         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                            process(mesh, &dir, o, threads)
+                            process(mesh, &dir, o, threads, &mut renderer)
                         }))
                         .unwrap_or_else(|p| {
                             let what = p
@@ -380,6 +392,10 @@ pub fn run(
                                 mesh.display()
                             )))
                         });
+                        if result.is_err() {
+                            // A device that failed (or was lost) is not reused.
+                            renderer = None;
+                        }
                         match result {
                             Ok(figures) => {
                                 let stamp = input_stamp(mesh).unwrap_or((0, 0));

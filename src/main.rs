@@ -234,16 +234,17 @@ impl PictureArgs {
         out: &Path,
     ) -> Result<()> {
         let o = self.options(adapter)?;
+        let renderer = render::Renderer::new(o.adapter.clone())?;
         let image = if self.grid {
             let mut views = Vec::new();
             for v in ["front", "side", "back", "top"] {
                 let mut ov = o.clone();
                 ov.set_view(v)?;
-                views.push(render::render(mesh, colouring, skeleton, &ov)?);
+                views.push(renderer.render(mesh, colouring, skeleton, &ov)?);
             }
             render::Image::grid(&views, 2)
         } else {
-            render::render(mesh, colouring, skeleton, &o)?
+            renderer.render(mesh, colouring, skeleton, &o)?
         };
         render::write_png(out, &image)
     }
@@ -1130,15 +1131,16 @@ fn demo_pictures(
         ..Default::default()
     };
     o.set_view("60,20")?;
+    let renderer = render::Renderer::new(None)?;
     let names = ["adf_t2.png", "adf_t0.5.png", "adf_t1_32.png"];
     for (f, name) in fields.iter().zip(names) {
-        let img = render::render(mesh, &render::Colouring::Field(f.values.clone()), None, &o)?;
+        let img = renderer.render(mesh, &render::Colouring::Field(f.values.clone()), None, &o)?;
         render::write_png(&out.join(name), &img)?;
     }
     let skel = &analysis.skeleton;
-    let plain = render::render(mesh, &render::Colouring::Plain, Some(skel), &o)?;
+    let plain = renderer.render(mesh, &render::Colouring::Plain, Some(skel), &o)?;
     render::write_png(&out.join("skeleton.png"), &plain)?;
-    let seg = render::render(
+    let seg = renderer.render(
         mesh,
         &render::Colouring::Segments(analysis.face_labels.clone()),
         Some(skel),

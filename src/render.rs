@@ -252,108 +252,166 @@ fn camera(mesh: &TriMesh, o: &RenderOptions) -> (Mat4, Vec3) {
     (proj * view, eye)
 }
 
-/// Renders a mesh to an image.
+/// Renders a mesh to an image on a device opened for this one picture (`options.adapter`);
+/// a [`Renderer`] keeps its device for many.
 pub fn render(
     mesh: &TriMesh,
     colouring: &Colouring,
     skeleton: Option<&Skeleton>,
     options: &RenderOptions,
 ) -> Result<Image> {
-    if options.width < 16 || options.height < 16 || options.width > 8192 || options.height > 8192 {
-        return Err(Error::InvalidRequest(format!(
-            "picture size {}x{} out of range (16..=8192 per side)",
-            options.width, options.height
-        )));
+    Renderer::new(options.adapter.clone())?.render(mesh, colouring, skeleton, options)
+}
+
+/// A GPU device with the two render pipelines, for drawing many pictures (opening a device
+/// costs more than drawing a mesh of ordinary size).
+pub struct Renderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    adapter: String,
+    error: std::sync::Arc<std::sync::Mutex<Option<String>>>,
+    layout: wgpu::BindGroupLayout,
+    mesh_pipeline: wgpu::RenderPipeline,
+    overlay_pipeline: wgpu::RenderPipeline,
+}
+
+const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+
+impl Renderer {
+    /// Opens an adapter (the first whose name contains `adapter`, else `ADF_ADAPTER`, else
+    /// the default) and builds the pipelines.
+    pub fn new(adapter: Option<String>) -> Result<Renderer> {
+        let (device, queue, info, _) = crate::eigen::block::gpu::open_device(adapter)?;
+        let error = std::sync::Arc::new(std::sync::Mutex::new(None::<String>));
+        {
+            let error = error.clone();
+            device.on_uncaptured_error(std::sync::Arc::new(move |e: wgpu::Error| {
+                error
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .get_or_insert(e.to_string());
+            }));
+        }
+        let (layout, mesh_pipeline, overlay_pipeline) = pipelines(&device);
+        Ok(Renderer {
+            device,
+            queue,
+            adapter: info.name,
+            error,
+            layout,
+            mesh_pipeline,
+            overlay_pipeline,
+        })
     }
-    let n = mesh.num_vertices();
-    let (mode, range, values): (f32, (f64, f64), Option<&Vec<f64>>) = match colouring {
-        Colouring::Field(v) | Colouring::Signed(v) => {
-            if v.len() != n {
-                return Err(Error::InvalidRequest(format!(
-                    "{} values for {n} vertices",
-                    v.len()
-                )));
-            }
-            let (lo, hi) = v
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-                    (a.min(x), b.max(x))
-                });
-            if matches!(colouring, Colouring::Signed(_)) {
-                let m = lo.abs().max(hi.abs()).max(f64::MIN_POSITIVE);
-                (1.0, (-m, m), Some(v))
-            } else {
-                (0.0, (lo, if hi > lo { hi } else { lo + 1.0 }), Some(v))
-            }
+
+    /// Renders a mesh to an image (`options.adapter` is not used: the device is open).
+    pub fn render(
+        &self,
+        mesh: &TriMesh,
+        colouring: &Colouring,
+        skeleton: Option<&Skeleton>,
+        options: &RenderOptions,
+    ) -> Result<Image> {
+        if options.width < 16
+            || options.height < 16
+            || options.width > 8192
+            || options.height > 8192
+        {
+            return Err(Error::InvalidRequest(format!(
+                "picture size {}x{} out of range (16..=8192 per side)",
+                options.width, options.height
+            )));
         }
-        Colouring::Segments(l) => {
-            if l.len() != mesh.num_faces() {
-                return Err(Error::InvalidRequest(format!(
-                    "{} segment labels for {} faces",
-                    l.len(),
-                    mesh.num_faces()
-                )));
+        let n = mesh.num_vertices();
+        let (mode, range, values): (f32, (f64, f64), Option<&Vec<f64>>) = match colouring {
+            Colouring::Field(v) | Colouring::Signed(v) => {
+                if v.len() != n {
+                    return Err(Error::InvalidRequest(format!(
+                        "{} values for {n} vertices",
+                        v.len()
+                    )));
+                }
+                let (lo, hi) = v
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                        (a.min(x), b.max(x))
+                    });
+                if matches!(colouring, Colouring::Signed(_)) {
+                    let m = lo.abs().max(hi.abs()).max(f64::MIN_POSITIVE);
+                    (1.0, (-m, m), Some(v))
+                } else {
+                    (0.0, (lo, if hi > lo { hi } else { lo + 1.0 }), Some(v))
+                }
             }
-            (2.0, (0.0, 1.0), None)
-        }
-        Colouring::Plain => (2.0, (0.0, 1.0), None),
-    };
-    let normals = vertex_normals(mesh);
-    let mut vertices = Vec::with_capacity(3 * mesh.num_faces());
-    for (fi, f) in mesh.faces.iter().enumerate() {
-        let colour = match colouring {
             Colouring::Segments(l) => {
-                let c = crate::output::segment_colour(l[fi]);
-                [
-                    c[0] as f32 / 255.0,
-                    c[1] as f32 / 255.0,
-                    c[2] as f32 / 255.0,
-                    1.0,
-                ]
+                if l.len() != mesh.num_faces() {
+                    return Err(Error::InvalidRequest(format!(
+                        "{} segment labels for {} faces",
+                        l.len(),
+                        mesh.num_faces()
+                    )));
+                }
+                (2.0, (0.0, 1.0), None)
             }
-            // Alpha 0: a face with a NaN value (a component left out) is drawn flat grey.
-            _ if values.is_some_and(|vals| f.iter().any(|&v| vals[v as usize].is_nan())) => {
-                [0.6, 0.6, 0.6, 0.0]
-            }
-            _ => [0.75, 0.75, 0.75, 1.0],
+            Colouring::Plain => (2.0, (0.0, 1.0), None),
         };
-        for &v in f {
-            let p = mesh.positions[v as usize];
-            let value = values
-                .map(|vals| ((vals[v as usize] - range.0) / (range.1 - range.0)) as f32)
-                .filter(|x| !x.is_nan())
-                .unwrap_or(0.0);
-            vertices.push(MeshVertex {
-                position: [p[0] as f32, p[1] as f32, p[2] as f32],
-                normal: normals[v as usize].to_array(),
-                value,
-                colour,
-            });
+        let normals = vertex_normals(mesh);
+        let mut vertices = Vec::with_capacity(3 * mesh.num_faces());
+        for (fi, f) in mesh.faces.iter().enumerate() {
+            let colour = match colouring {
+                Colouring::Segments(l) => {
+                    let c = crate::output::segment_colour(l[fi]);
+                    [
+                        c[0] as f32 / 255.0,
+                        c[1] as f32 / 255.0,
+                        c[2] as f32 / 255.0,
+                        1.0,
+                    ]
+                }
+                // Alpha 0: a face with a NaN value (a component left out) is drawn flat grey.
+                _ if values.is_some_and(|vals| f.iter().any(|&v| vals[v as usize].is_nan())) => {
+                    [0.6, 0.6, 0.6, 0.0]
+                }
+                _ => [0.75, 0.75, 0.75, 1.0],
+            };
+            for &v in f {
+                let p = mesh.positions[v as usize];
+                let value = values
+                    .map(|vals| ((vals[v as usize] - range.0) / (range.1 - range.0)) as f32)
+                    .filter(|x| !x.is_nan())
+                    .unwrap_or(0.0);
+                vertices.push(MeshVertex {
+                    position: [p[0] as f32, p[1] as f32, p[2] as f32],
+                    normal: normals[v as usize].to_array(),
+                    value,
+                    colour,
+                });
+            }
         }
+        let (view_proj, eye) = camera(mesh, options);
+        let overlay = skeleton
+            .map(|s| overlay_triangles(s, view_proj, options))
+            .unwrap_or_default();
+        let scene = Scene {
+            view_proj: view_proj.to_cols_array_2d(),
+            eye: [eye.x, eye.y, eye.z, 1.0],
+            mode: [
+                mode,
+                if values.is_some() {
+                    options.isolines as f32
+                } else {
+                    0.0
+                },
+                options.lighting as u32 as f32,
+                0.0,
+            ],
+        };
+        let mut image = self.draw(&vertices, &overlay, &scene, options)?;
+        if options.legend && values.is_some() {
+            legend(&mut image, mode, range);
+        }
+        Ok(image)
     }
-    let (view_proj, eye) = camera(mesh, options);
-    let overlay = skeleton
-        .map(|s| overlay_triangles(s, view_proj, options))
-        .unwrap_or_default();
-    let scene = Scene {
-        view_proj: view_proj.to_cols_array_2d(),
-        eye: [eye.x, eye.y, eye.z, 1.0],
-        mode: [
-            mode,
-            if values.is_some() {
-                options.isolines as f32
-            } else {
-                0.0
-            },
-            options.lighting as u32 as f32,
-            0.0,
-        ],
-    };
-    let mut image = draw(&vertices, &overlay, &scene, options)?;
-    if options.legend && values.is_some() {
-        legend(&mut image, mode, range);
-    }
-    Ok(image)
 }
 
 /// Screen-space quads for bones (thick polylines) and discs for nodes, in clip space.
@@ -421,77 +479,15 @@ fn overlay_triangles(s: &Skeleton, view_proj: Mat4, o: &RenderOptions) -> Vec<Ov
     tris
 }
 
-fn draw(
-    vertices: &[MeshVertex],
-    overlay: &[OverlayVertex],
-    scene: &Scene,
-    o: &RenderOptions,
-) -> Result<Image> {
-    let (device, queue, info, _) = crate::eigen::block::gpu::open_device(o.adapter.clone())?;
-    let err = std::sync::Arc::new(std::sync::Mutex::new(None::<String>));
-    {
-        let err = err.clone();
-        device.on_uncaptured_error(std::sync::Arc::new(move |e: wgpu::Error| {
-            err.lock().unwrap().get_or_insert(e.to_string());
-        }));
-    }
-    let format = wgpu::TextureFormat::Rgba8Unorm;
-    let size = wgpu::Extent3d {
-        width: o.width,
-        height: o.height,
-        depth_or_array_layers: 1,
-    };
-    let texture = |label, samples, format, usage| {
-        device.create_texture(&wgpu::TextureDescriptor {
-            label: Some(label),
-            size,
-            mip_level_count: 1,
-            sample_count: samples,
-            dimension: wgpu::TextureDimension::D2,
-            format,
-            usage,
-            view_formats: &[],
-        })
-    };
-    use wgpu::TextureUsages as T;
-    let msaa = texture("msaa", 4, format, T::RENDER_ATTACHMENT);
-    let resolve = texture("resolve", 1, format, T::RENDER_ATTACHMENT | T::COPY_SRC);
-    let depth = texture(
-        "depth",
-        4,
-        wgpu::TextureFormat::Depth32Float,
-        T::RENDER_ATTACHMENT,
-    );
-    let (msaa_view, resolve_view, depth_view) = (
-        msaa.create_view(&Default::default()),
-        resolve.create_view(&Default::default()),
-        depth.create_view(&Default::default()),
-    );
-    let buffer = |label, bytes: &[u8], usage| {
-        let b = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size: (bytes.len() as u64).max(16).next_multiple_of(4),
-            usage: usage | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        queue.write_buffer(&b, 0, bytes);
-        b
-    };
-    let vbuf = buffer(
-        "mesh",
-        bytemuck::cast_slice(vertices),
-        wgpu::BufferUsages::VERTEX,
-    );
-    let obuf = buffer(
-        "overlay",
-        bytemuck::cast_slice(overlay),
-        wgpu::BufferUsages::VERTEX,
-    );
-    let ubuf = buffer(
-        "scene",
-        bytemuck::bytes_of(scene),
-        wgpu::BufferUsages::UNIFORM,
-    );
+/// The bind group layout (the scene uniform) and the mesh and overlay pipelines.
+fn pipelines(
+    device: &wgpu::Device,
+) -> (
+    wgpu::BindGroupLayout,
+    wgpu::RenderPipeline,
+    wgpu::RenderPipeline,
+) {
+    let format = FORMAT;
     let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
         label: None,
         entries: &[wgpu::BindGroupLayoutEntry {
@@ -503,14 +499,6 @@ fn draw(
                 min_binding_size: None,
             },
             count: None,
-        }],
-    });
-    let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: None,
-        layout: &layout,
-        entries: &[wgpu::BindGroupEntry {
-            binding: 0,
-            resource: ubuf.as_entire_binding(),
         }],
     });
     let shaders = shader_sources();
@@ -596,105 +584,186 @@ fn draw(
         &overlay_attrs,
         false,
     );
-    let bytes_per_row = (4 * o.width).next_multiple_of(256);
-    let readback = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("picture"),
-        size: (bytes_per_row * o.height) as u64,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let mut encoder = device.create_command_encoder(&Default::default());
-    {
-        let bg = BACKGROUND.map(|c| c as f64 / 255.0);
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+    (layout, mesh_pipeline, overlay_pipeline)
+}
+
+impl Renderer {
+    fn draw(
+        &self,
+        vertices: &[MeshVertex],
+        overlay: &[OverlayVertex],
+        scene: &Scene,
+        o: &RenderOptions,
+    ) -> Result<Image> {
+        let (device, queue) = (&self.device, &self.queue);
+        let (layout, mesh_pipeline, overlay_pipeline) =
+            (&self.layout, &self.mesh_pipeline, &self.overlay_pipeline);
+        let format = FORMAT;
+        let size = wgpu::Extent3d {
+            width: o.width,
+            height: o.height,
+            depth_or_array_layers: 1,
+        };
+        let texture = |label, samples, format, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        use wgpu::TextureUsages as T;
+        let msaa = texture("msaa", 4, format, T::RENDER_ATTACHMENT);
+        let resolve = texture("resolve", 1, format, T::RENDER_ATTACHMENT | T::COPY_SRC);
+        let depth = texture(
+            "depth",
+            4,
+            wgpu::TextureFormat::Depth32Float,
+            T::RENDER_ATTACHMENT,
+        );
+        let (msaa_view, resolve_view, depth_view) = (
+            msaa.create_view(&Default::default()),
+            resolve.create_view(&Default::default()),
+            depth.create_view(&Default::default()),
+        );
+        let buffer = |label, bytes: &[u8], usage| {
+            let b = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: (bytes.len() as u64).max(16).next_multiple_of(4),
+                usage: usage | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            queue.write_buffer(&b, 0, bytes);
+            b
+        };
+        let vbuf = buffer(
+            "mesh",
+            bytemuck::cast_slice(vertices),
+            wgpu::BufferUsages::VERTEX,
+        );
+        let obuf = buffer(
+            "overlay",
+            bytemuck::cast_slice(overlay),
+            wgpu::BufferUsages::VERTEX,
+        );
+        let ubuf = buffer(
+            "scene",
+            bytemuck::bytes_of(scene),
+            wgpu::BufferUsages::UNIFORM,
+        );
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: None,
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: &msaa_view,
-                depth_slice: None,
-                resolve_target: Some(&resolve_view),
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color {
-                        r: bg[0],
-                        g: bg[1],
-                        b: bg[2],
-                        a: 1.0,
-                    }),
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &depth_view,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(1.0),
-                    store: wgpu::StoreOp::Store,
-                }),
-                stencil_ops: None,
-            }),
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
+            layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: ubuf.as_entire_binding(),
+            }],
         });
-        pass.set_pipeline(&mesh_pipeline);
-        pass.set_bind_group(0, &bind, &[]);
-        pass.set_vertex_buffer(0, vbuf.slice(..));
-        pass.draw(0..vertices.len() as u32, 0..1);
-        if !overlay.is_empty() {
-            pass.set_pipeline(&overlay_pipeline);
-            pass.set_vertex_buffer(0, obuf.slice(..));
-            pass.draw(0..overlay.len() as u32, 0..1);
+        let bytes_per_row = (4 * o.width).next_multiple_of(256);
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("picture"),
+            size: (bytes_per_row * o.height) as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder = device.create_command_encoder(&Default::default());
+        {
+            let bg = BACKGROUND.map(|c| c as f64 / 255.0);
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: None,
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &msaa_view,
+                    depth_slice: None,
+                    resolve_target: Some(&resolve_view),
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: bg[0],
+                            g: bg[1],
+                            b: bg[2],
+                            a: 1.0,
+                        }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(mesh_pipeline);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.set_vertex_buffer(0, vbuf.slice(..));
+            pass.draw(0..vertices.len() as u32, 0..1);
+            if !overlay.is_empty() {
+                pass.set_pipeline(overlay_pipeline);
+                pass.set_vertex_buffer(0, obuf.slice(..));
+                pass.draw(0..overlay.len() as u32, 0..1);
+            }
         }
-    }
-    encoder.copy_texture_to_buffer(
-        wgpu::TexelCopyTextureInfo {
-            texture: &resolve,
-            mip_level: 0,
-            origin: wgpu::Origin3d::ZERO,
-            aspect: wgpu::TextureAspect::All,
-        },
-        wgpu::TexelCopyBufferInfo {
-            buffer: &readback,
-            layout: wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(bytes_per_row),
-                rows_per_image: Some(o.height),
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &resolve,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
             },
-        },
-        size,
-    );
-    queue.submit([encoder.finish()]);
-    let (tx, rx) = std::sync::mpsc::channel();
-    readback.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    device
-        .poll(wgpu::PollType::Wait {
-            submission_index: None,
-            timeout: None,
+            wgpu::TexelCopyBufferInfo {
+                buffer: &readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(bytes_per_row),
+                    rows_per_image: Some(o.height),
+                },
+            },
+            size,
+        );
+        queue.submit([encoder.finish()]);
+        let (tx, rx) = std::sync::mpsc::channel();
+        readback.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        device
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: None,
+            })
+            .map_err(|e| Error::Device(format!("{}: {e}", self.adapter)))?;
+        if let Some(e) = self.error.lock().unwrap_or_else(|p| p.into_inner()).take() {
+            return Err(Error::Device(format!("{}: {e}", self.adapter)));
+        }
+        if !matches!(rx.recv(), Ok(Ok(()))) {
+            return Err(Error::Device(format!(
+                "{}: reading the picture back failed",
+                self.adapter
+            )));
+        }
+        let view = readback
+            .slice(..)
+            .get_mapped_range()
+            .map_err(|e| Error::Device(e.to_string()))?;
+        let mut rgba = Vec::with_capacity((4 * o.width * o.height) as usize);
+        for y in 0..o.height {
+            let row =
+                &view[(y * bytes_per_row) as usize..(y * bytes_per_row + 4 * o.width) as usize];
+            rgba.extend_from_slice(row);
+        }
+        Ok(Image {
+            width: o.width,
+            height: o.height,
+            rgba,
         })
-        .map_err(|e| Error::Device(format!("{}: {e}", info.name)))?;
-    if let Some(e) = err.lock().unwrap().take() {
-        return Err(Error::Device(format!("{}: {e}", info.name)));
     }
-    if !matches!(rx.recv(), Ok(Ok(()))) {
-        return Err(Error::Device(format!(
-            "{}: reading the picture back failed",
-            info.name
-        )));
-    }
-    let view = readback
-        .slice(..)
-        .get_mapped_range()
-        .map_err(|e| Error::Device(e.to_string()))?;
-    let mut rgba = Vec::with_capacity((4 * o.width * o.height) as usize);
-    for y in 0..o.height {
-        let row = &view[(y * bytes_per_row) as usize..(y * bytes_per_row + 4 * o.width) as usize];
-        rgba.extend_from_slice(row);
-    }
-    Ok(Image {
-        width: o.width,
-        height: o.height,
-        rgba,
-    })
 }
 
 /// 3×5 bitmap glyphs for numbers.

@@ -1,6 +1,8 @@
 //! `adf batch`: good meshes complete, broken ones are logged and do not stop the others, a
 //! rerun does no work, a killed run resumes, and shards cover the list exactly once.
 
+mod common;
+
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -221,4 +223,55 @@ fn a_killed_batch_resumes() {
     assert_eq!(v["skipped"].as_u64(), Some(complete_before as u64));
     assert_eq!(v["ok"].as_u64(), Some(10 - complete_before as u64));
     assert!((0..10).all(|k| out.join(format!("mesh{k:02}/done.json")).exists()));
+}
+
+#[test]
+fn batch_pictures_come_from_one_device_per_job() {
+    if !common::gpu_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mut names = Vec::new();
+    for (k, m) in [
+        adf::mesh::icosphere(2),
+        adf::mesh::torus(1.0, 0.4, 24, 10),
+        adf::mesh::icosphere(3),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let name = format!("m{k}.obj");
+        adf::output::write_obj(&dir.path().join(&name), &m).unwrap();
+        names.push(name);
+    }
+    let list = dir.path().join("list.txt");
+    std::fs::write(&list, names.join("\n")).unwrap();
+    let out = dir.path().join("out");
+    let o = adf()
+        .args(["batch", "--list"])
+        .arg(&list)
+        .arg("--out")
+        .arg(&out)
+        .args([
+            "--steps",
+            "field,segment,render",
+            "--levels",
+            "2",
+            "--quiet",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut pictures = Vec::new();
+    for k in 0..3 {
+        for p in ["adf.png", "segments.png"] {
+            let bytes = std::fs::read(out.join(format!("m{k}/{p}"))).unwrap();
+            assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "m{k}/{p}");
+            pictures.push(bytes);
+        }
+    }
+    // Each mesh got its own pictures (the device carried no state from one to the next).
+    pictures.sort();
+    pictures.dedup();
+    assert_eq!(pictures.len(), 6);
 }

@@ -180,3 +180,28 @@ fn same_input_same_bytes() {
     assert!(render::render(&s, &Colouring::Plain, None, &tiny).is_err());
     assert!(RenderOptions::default().set_view("sideways").is_err());
 }
+
+#[test]
+fn one_renderer_draws_many_pictures_like_fresh_devices() {
+    if !common::gpu_available() {
+        return;
+    }
+    let mesh = adf::mesh::icosphere(3);
+    let z: Vec<f64> = mesh.positions.iter().map(|p| p[2]).collect();
+    let renderer = render::Renderer::new(None).unwrap();
+    for (view, colouring) in [
+        ("front", render::Colouring::Field(z.clone())),
+        ("top", render::Colouring::Signed(z.clone())),
+        ("side", render::Colouring::Plain),
+    ] {
+        let mut o = render::RenderOptions {
+            width: 96,
+            height: 64,
+            ..Default::default()
+        };
+        o.set_view(view).unwrap();
+        let reused = renderer.render(&mesh, &colouring, None, &o).unwrap();
+        let fresh = render::render(&mesh, &colouring, None, &o).unwrap();
+        assert_eq!(reused.rgba, fresh.rgba, "{view}");
+    }
+}

@@ -75,7 +75,10 @@ enum Kernel {
 /// A compute kernel's source with the shared `kernels/params.wgsl` in front.
 macro_rules! with_params {
     ($file:literal) => {
-        concat!(include_str!("../../../kernels/params.wgsl"), include_str!($file))
+        concat!(
+            include_str!("../../../kernels/params.wgsl"),
+            include_str!($file)
+        )
     };
 }
 
