@@ -5,8 +5,7 @@
 
 use adf::eigen::Backend;
 use adf::evaluate::{Scores, compare};
-use adf::field::{self, AdfOptions};
-use adf::operator::{LaplaceBeltrami, MassKind};
+use adf::field::AdfOptions;
 use adf::progress::Progress;
 use adf::skeleton::{self, SkeletonOptions};
 use std::collections::BTreeMap;
@@ -51,21 +50,15 @@ fn main() {
         };
         let t = Instant::now();
         let mesh = adf::mesh::load(psb.join(format!("off/{id}.off"))).expect("mesh");
-        let op = LaplaceBeltrami::new(&mesh, MassKind::Lumped).expect("operator");
-        let t_min = options.t_min();
-        let result = field::solve_for_adf(
-            &op,
-            t_min,
-            &AdfOptions::default(),
+        let result = skeleton::skeletonize_mesh(
+            &mesh,
+            &options,
             Backend::Cpu,
             &Default::default(),
             &Progress::hidden(),
-        )
-        .and_then(|pairs| {
-            skeleton::skeletonize(&mesh, &op, &pairs, &options, &AdfOptions::default())
-        });
+        );
         let analysis = match result {
-            Ok(a) => a,
+            Ok((_, a)) => a,
             Err(e) => {
                 println!("{id:>4} {cat:<12} failed: {e}");
                 continue;

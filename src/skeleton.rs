@@ -1028,3 +1028,27 @@ pub fn skeletonize_spectra(
     }
     Ok(merged)
 }
+
+/// The whole pipeline from a mesh: spectra down to the finest level's t (one per connected
+/// component, see [`crate::field::Spectra`]), then [`skeletonize_spectra`]. The spectra are
+/// returned too, for ADF values at other t.
+pub fn skeletonize_mesh(
+    mesh: &TriMesh,
+    options: &SkeletonOptions,
+    backend: crate::eigen::Backend,
+    eigen_options: &crate::eigen::EigenOptions,
+    progress: &crate::progress::Progress,
+) -> Result<(crate::field::Spectra, Analysis)> {
+    let adf_options = crate::field::AdfOptions::default();
+    let spectra = crate::field::Spectra::solve(
+        mesh,
+        crate::operator::MassKind::Lumped,
+        options.t_min(),
+        &adf_options,
+        backend,
+        eigen_options,
+        progress,
+    )?;
+    let analysis = skeletonize_spectra(mesh, &spectra, options, &adf_options)?;
+    Ok((spectra, analysis))
+}

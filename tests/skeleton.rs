@@ -6,25 +6,19 @@ mod common;
 
 use adf::eigen::Backend;
 use adf::evaluate::compare;
-use adf::field::{self, AdfOptions};
 use adf::mesh::{self, TriMesh};
-use adf::operator::{LaplaceBeltrami, MassKind};
 use adf::progress::Progress;
 use adf::skeleton::{self, Analysis, NodeKind, SkeletonOptions};
 
 fn analyse(mesh: &TriMesh, options: &SkeletonOptions) -> Analysis {
-    let op = LaplaceBeltrami::new(mesh, MassKind::Lumped).unwrap();
-    let t_min = options.t_min();
-    let pairs = field::solve_for_adf(
-        &op,
-        t_min,
-        &AdfOptions::default(),
+    let (_, a) = skeleton::skeletonize_mesh(
+        mesh,
+        options,
         Backend::Cpu,
         &Default::default(),
         &Progress::hidden(),
     )
     .unwrap();
-    let a = skeleton::skeletonize(mesh, &op, &pairs, options, &AdfOptions::default()).unwrap();
     // Invariants of every result: labels cover every face, segments are contiguous, bones
     // join existing nodes, polylines start and end at their nodes.
     assert_eq!(a.face_labels.len(), mesh.num_faces());
