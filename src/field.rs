@@ -103,6 +103,16 @@ pub fn adf(pairs: &Eigenpairs, t: f64, options: &AdfOptions) -> Result<AdfField>
             pairs.values.last().unwrap()
         ))
     })?;
+    if used == 0 {
+        // exp(−tλ₁/λ₁) = e^{−t} < δ: the sum would be empty and the ADF identically 0.
+        return Err(Error::InvalidRequest(format!(
+            "ADF at t = {t} sums no eigenpair: its largest weight e^(-t) = {:.4} is below δ = {}; \
+             use t ≤ ln(1/δ) = {:.3} (or a smaller --delta)",
+            (-t).exp(),
+            options.delta,
+            (1.0 / options.delta).ln()
+        )));
+    }
     let n = pairs.vectors.nrows();
     let mut values = vec![0.0; n];
     for i in 1..=used {
@@ -144,18 +154,19 @@ pub fn solve_for_adf(
             // Every pair is known: the cut must stay below the largest eigenvalue.
             let lambda1 = pairs.values.get(1).copied().unwrap_or(0.0);
             let largest = pairs.values.last().copied().unwrap_or(0.0);
-            let possible = if lambda1 > 0.0 && largest > lambda1 {
+            let t_max = (1.0 / options.delta).ln();
+            let t_ok = 1.01 * lambda1 * t_max / largest.max(f64::MIN_POSITIVE);
+            let possible = if !(lambda1 > 0.0) || t_ok > t_max {
+                "; no t works on this mesh (its non-zero eigenvalues are one cluster)".to_string()
+            } else {
                 // Three significant digits, rounded up (so the t printed does work).
-                let t = 1.01 * lambda1 * (1.0 / options.delta).ln() / largest;
-                let exponent = t.log10().floor() as i32 - 2;
+                let exponent = t_ok.log10().floor() as i32 - 2;
                 let unit = 10f64.powi(exponent);
                 format!(
                     "; the smallest t these {n} eigenpairs support is about {:.*}",
                     (-exponent).max(0) as usize,
-                    (t / unit).ceil() * unit
+                    (t_ok / unit).ceil() * unit
                 )
-            } else {
-                String::new()
             };
             return Err(Error::TooSmall(format!(
                 "the mesh has only {n} vertices: ADF at t = {t_min} needs more eigenpairs than exist{possible}; use a larger t or a finer mesh"

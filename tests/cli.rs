@@ -170,6 +170,12 @@ fn bad_input_exits_non_zero_with_a_one_line_message() {
         &["only 2930 vertices"],
     );
     expect_error(&["field", &spot(), "-t", "-1"], 4, &["-t must be positive"]);
+    // Past t = ln(1/δ) no eigenpair has weight δ: an error, not an ADF of zeros.
+    expect_error(
+        &["field", &spot(), "-t", "5"],
+        4,
+        &["sums no eigenpair", "t ≤ ln(1/δ) = 4.605"],
+    );
     let cow = common::shared_mesh("flawed/cow.obj");
     expect_error(
         &["eigen", cow.to_str().unwrap(), "-k", "10"],
