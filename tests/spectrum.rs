@@ -262,6 +262,25 @@ fn torus_and_fem_mass_give_positive_spectra_and_tiny_meshes_use_the_dense_path()
     )
     .unwrap_err();
     assert!(err.to_string().contains("only 42 vertices"), "{err}");
+    // A request whose working set no machine has (k = 30,000 on 163,842 vertices goes dense:
+    // ~640 GB) is refused before anything is allocated, on every backend.
+    let big = LaplaceBeltrami::new(&mesh::icosphere(7), MassKind::Lumped).unwrap();
+    for backend in [Backend::Cpu, Backend::CpuIterative] {
+        let err = eigen::solve(
+            &big,
+            30_000,
+            backend,
+            &EigenOptions::default(),
+            &Progress::hidden(),
+        )
+        .unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains("needs about") && msg.contains("GB are available"),
+            "{backend:?}: {msg}"
+        );
+        assert_eq!(err.exit_code(), 4);
+    }
 }
 
 #[test]

@@ -341,7 +341,16 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
         let w = self.dev.panel_width();
         let guard = (k / 5).max(16);
         let m = (k + guard).div_ceil(w) * w;
-        if n <= super::lanczos::DENSE_MAX_VERTICES || 3 * m > n {
+        let dense = n <= super::lanczos::DENSE_MAX_VERTICES || 3 * m > n;
+        // Dense: matrix, eigenvectors, workspace; else the f64 results and refinement blocks
+        // on the host (the device's own limits are checked by the device).
+        let bytes = if dense {
+            3.0 * 8.0 * (n as f64).powi(2)
+        } else {
+            8.0 * n as f64 * (k + 3 * w) as f64
+        };
+        super::check_memory(bytes, &format!("k = {k} on {n} vertices"))?;
+        if dense {
             // Too small for subspace iteration to make sense: the dense path, labelled.
             let mut pairs = super::dense::solve(op, k)?;
             pairs.stats.backend = self.backend.name().into();

@@ -260,7 +260,15 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
         // Basis of 3k (measured best against 2k and 4k on spheres: fewer restarts, and the
         // extra orthogonalisation costs less than the solves it saves).
         let m = round_up((3 * k).max(k + 3 * b));
-        if self.factor.is_none() || use_dense(n, m + b) {
+        let dense = self.factor.is_none() || use_dense(n, m + b);
+        // Dense: the matrix, its eigenvectors and workspace; else the Krylov basis and blocks.
+        let bytes = if dense {
+            3.0 * 8.0 * (n as f64).powi(2)
+        } else {
+            8.0 * n as f64 * (m + 3 * b) as f64
+        };
+        super::check_memory(bytes, &format!("k = {k} on {n} vertices"))?;
+        if dense {
             let mut pairs = dense::solve(self.op, k)?;
             pairs.stats.shift = self.sigma;
             return Ok(pairs);

@@ -286,6 +286,25 @@ pub(crate) fn parallelism(threads: usize) -> faer::Par {
 }
 
 /// The cores available to this process: the default thread count (`--threads 0`).
+/// Refuses a solve whose working set (`bytes`, estimated) exceeds the memory this machine
+/// has available (Linux `MemAvailable`; unchecked elsewhere), before anything is allocated:
+/// an allocation that large would abort the process instead of giving an error.
+pub(crate) fn check_memory(bytes: f64, what: &str) -> Result<()> {
+    let available = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| {
+        let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
+        line.split_whitespace().nth(1)?.parse::<f64>().ok()
+    });
+    match available {
+        Some(kb) if bytes > kb * 1024.0 => Err(Error::InvalidRequest(format!(
+            "{what} needs about {:.1} GB of memory but {:.1} GB are available; ask for fewer \
+             eigenpairs (for the ADF: a larger t)",
+            bytes / 1e9,
+            kb * 1024.0 / 1e9
+        ))),
+        _ => Ok(()),
+    }
+}
+
 pub(crate) fn available_cores() -> usize {
     std::thread::available_parallelism()
         .map(|n| n.get())
