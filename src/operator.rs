@@ -176,6 +176,17 @@ impl LaplaceBeltrami {
     /// A vertex left with zero mass is an error.
     pub fn new(mesh: &TriMesh, mass: MassKind) -> Result<Self> {
         let n = mesh.num_vertices();
+        // Squared lengths and areas must stay far from f64's range limits.
+        let size = mesh.bbox_diagonal();
+        if !(1e-60..=1e60).contains(&size) {
+            return Err(Error::InvalidMesh {
+                context: mesh.name.clone(),
+                message: format!(
+                    "the mesh spans {size:e} units, beyond what f64 squared lengths and areas \
+                     can hold (1e-60 to 1e60); rescale it (λ scales by 1/s², the ADF by 1/s²)"
+                ),
+            });
+        }
         let mut lt: Vec<(u32, u32, f64)> = Vec::with_capacity(mesh.faces.len() * 12);
         let mut mt: Vec<(u32, u32, f64)> = Vec::new();
         let mut lumped = vec![0.0; n];
@@ -233,7 +244,14 @@ impl LaplaceBeltrami {
                 message: format!("vertex {v} has no non-degenerate triangle around it (zero mass)"),
             });
         }
-        let area = lumped.iter().sum();
+        let area: f64 = lumped.iter().sum();
+        // Cannot happen after the checks above; a NaN here would poison every later stage.
+        if !(area.is_finite() && lt.iter().all(|t| t.2.is_finite())) {
+            return Err(Error::Numerical(format!(
+                "{}: the operator has non-finite entries; please report this mesh",
+                mesh.name
+            )));
+        }
         let mass = match mass {
             MassKind::Lumped => Mass::Lumped(lumped),
             MassKind::Fem => Mass::Fem(CsrMatrix::from_triplets(n, mt)),

@@ -151,3 +151,29 @@ fn unmollified_slivers_make_the_f32_solver_fail_loudly() {
         ),
     }
 }
+
+#[test]
+fn coordinates_beyond_f64_squares_are_a_clear_error() {
+    for scale in [1e200, 1e-200] {
+        let mut m = mesh::icosphere(2);
+        m.positions
+            .iter_mut()
+            .for_each(|p| *p = p.map(|c| c * scale));
+        let e = LaplaceBeltrami::new(&m, MassKind::Lumped)
+            .err()
+            .unwrap_or_else(|| panic!("scale {scale:e} accepted"));
+        assert!(e.to_string().contains("rescale"), "{e}");
+    }
+    // Far but safe scales work, and λ scales by 1/s².
+    let base = LaplaceBeltrami::new(&mesh::icosphere(2), MassKind::Lumped).unwrap();
+    let mut m = mesh::icosphere(2);
+    m.positions
+        .iter_mut()
+        .for_each(|p| *p = p.map(|c| c * 1e20));
+    let far = LaplaceBeltrami::new(&m, MassKind::Lumped).unwrap();
+    let (a, b) = (
+        solve(&base, Backend::Cpu).unwrap(),
+        solve(&far, Backend::Cpu).unwrap(),
+    );
+    assert!((b.values[1] * 1e40 / a.values[1] - 1.0).abs() < 1e-9);
+}
