@@ -626,6 +626,29 @@ fn info(path: &Path, common: &Common) -> Result<()> {
             .unwrap_or_else(|| "n/a (not a closed manifold)".into()),
         r.consistently_oriented
     );
+    if r.components > 1 {
+        let listed: Vec<String> = r
+            .largest_components
+            .iter()
+            .map(|c| {
+                format!(
+                    "{} v / {} f / {:.1}%",
+                    c.vertices,
+                    c.faces,
+                    100.0 * c.area / r.area.max(f64::MIN_POSITIVE)
+                )
+            })
+            .collect();
+        println!(
+            "  largest components (vertices / faces / share of the area): {}{}",
+            listed.join(", "),
+            if r.components > listed.len() {
+                ", …"
+            } else {
+                ""
+            }
+        );
+    }
     println!(
         "  zero-area faces {}  repeated-index faces {}",
         r.zero_area_faces, r.repeated_index_faces

@@ -58,6 +58,16 @@ fn each_component_gets_its_own_lambda1() {
         (tetrahedron(), 0.1, -3.0),
         (sphere.clone(), 1.0, 3.0),
     ]);
+    // `info` lists the components, largest area first.
+    let r = whole.report();
+    let listed: Vec<(usize, usize)> = r
+        .largest_components
+        .iter()
+        .map(|c| (c.vertices, c.faces))
+        .collect();
+    let nf = sphere.num_faces();
+    assert_eq!(listed, vec![(n, nf), (n, nf), (4, 4)]);
+    assert!((r.largest_components[0].area / r.largest_components[1].area - 4.0).abs() < 1e-9);
     let prepared = whole.prepare(Components::Each, false).unwrap();
     assert_eq!(prepared.components, 3);
     assert!(

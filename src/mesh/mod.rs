@@ -20,7 +20,7 @@ pub use clean::{Component, Components, Prepared};
 
 pub use generate::{grid_square, icosphere, torus};
 pub use read::load;
-pub use topology::MeshReport;
+pub use topology::{ComponentSize, LISTED_COMPONENTS, MeshReport};
 
 use crate::error::{Error, Result};
 

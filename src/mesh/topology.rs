@@ -31,6 +31,8 @@ pub struct MeshReport {
     pub unreferenced_vertices: usize,
     /// Face-connected components.
     pub components: usize,
+    /// The largest components by area (at most [`LISTED_COMPONENTS`]), largest first.
+    pub largest_components: Vec<ComponentSize>,
     /// Euler characteristic V − E + F of the referenced part.
     pub euler: i64,
     /// Genus, when every component is a closed oriented 2-manifold: `(2·C − χ) / 2`.
@@ -44,6 +46,20 @@ pub struct MeshReport {
     /// Axis-aligned bounding box of the referenced vertices: `[min, max]`.
     pub bounding_box: [[f64; 3]; 2],
     /// Total surface area.
+    pub area: f64,
+}
+
+/// How many of the largest components a report lists.
+pub const LISTED_COMPONENTS: usize = 8;
+
+/// Size of one connected component.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ComponentSize {
+    /// Vertices it uses.
+    pub vertices: usize,
+    /// Its faces (repeated-index faces included).
+    pub faces: usize,
+    /// Its area.
     pub area: f64,
 }
 
@@ -228,6 +244,30 @@ impl TriMesh {
         roots.sort_unstable();
         roots.dedup();
         let components = roots.len();
+        let largest_components = {
+            let mut size: std::collections::HashMap<u32, ComponentSize> =
+                std::collections::HashMap::new();
+            for f in &self.faces {
+                let c = size.entry(vuf.find(f[0])).or_insert(ComponentSize {
+                    vertices: 0,
+                    faces: 0,
+                    area: 0.0,
+                });
+                c.faces += 1;
+                c.area += self.face_area(f);
+            }
+            for v in (0..n as u32).filter(|&v| referenced[v as usize]) {
+                if let Some(c) = size.get_mut(&vuf.find(v)) {
+                    c.vertices += 1;
+                }
+            }
+            let mut all: Vec<(u32, ComponentSize)> = size.into_iter().collect();
+            all.sort_by(|a, b| b.1.area.total_cmp(&a.1.area).then(a.0.cmp(&b.0)));
+            all.into_iter()
+                .take(LISTED_COMPONENTS)
+                .map(|(_, c)| c)
+                .collect()
+        };
         let referenced_count = referenced.iter().filter(|&&r| r).count();
         let proper_faces = self.faces.len() - repeated_index_faces;
         let euler = referenced_count as i64 - edges as i64 + proper_faces as i64;
@@ -244,6 +284,7 @@ impl TriMesh {
             nonmanifold_vertices,
             unreferenced_vertices: n - referenced_count,
             components,
+            largest_components,
             euler,
             genus,
             consistently_oriented,
