@@ -216,8 +216,16 @@ fn vertex_normals(mesh: &TriMesh) -> Vec<Vec3> {
     n.into_iter().map(|v| v.normalize_or_zero()).collect()
 }
 
-/// Camera looking at the bounding box from (azimuth, elevation).
-fn camera(mesh: &TriMesh, o: &RenderOptions) -> (Mat4, Vec3) {
+/// Pixels at the right edge a legend takes (bar, labels and margins); the mesh is framed
+/// in the rest of the picture.
+pub fn legend_width(width: u32, height: u32) -> u32 {
+    let scale = (height / 200).max(1);
+    (62 * scale + 8).min(width / 3)
+}
+
+/// Camera looking at the bounding box from (azimuth, elevation); with `right_margin` pixels
+/// kept free on the right (the legend), the mesh is framed in the rest of the picture.
+fn camera(mesh: &TriMesh, o: &RenderOptions, right_margin: u32) -> (Mat4, Vec3) {
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
     for p in &mesh.positions {
         let q = Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32);
@@ -232,7 +240,8 @@ fn camera(mesh: &TriMesh, o: &RenderOptions) -> (Mat4, Vec3) {
     );
     let dir = Vec3::new(el.cos() * az.sin(), el.sin(), el.cos() * az.cos());
     let fov = 30f32.to_radians();
-    let aspect = o.width as f32 / o.height as f32;
+    let used = (o.width - right_margin.min(o.width / 2)) as f32;
+    let aspect = used / o.height as f32;
     // Distance that fits the bounding sphere in the narrower field of view.
     let half = (fov * 0.5).tan().min((fov * 0.5).tan() * aspect);
     let dist = radius / half * 1.08;
@@ -249,7 +258,11 @@ fn camera(mesh: &TriMesh, o: &RenderOptions) -> (Mat4, Vec3) {
         (dist - radius * 1.5).max(dist * 1e-3),
         dist + radius * 1.5,
     );
-    (proj * view, eye)
+    // Squeeze clip-space x from [−1, 1] into the left `used / width` of the picture.
+    let f = used / o.width as f32;
+    let squeeze = Mat4::from_translation(Vec3::new(f - 1.0, 0.0, 0.0))
+        * Mat4::from_scale(Vec3::new(f, 1.0, 1.0));
+    (squeeze * proj * view, eye)
 }
 
 /// Renders a mesh to an image on a device opened for this one picture (`options.adapter`);
@@ -388,7 +401,13 @@ impl Renderer {
                 });
             }
         }
-        let (view_proj, eye) = camera(mesh, options);
+        let with_legend = options.legend && values.is_some();
+        let margin = if with_legend {
+            legend_width(options.width, options.height)
+        } else {
+            0
+        };
+        let (view_proj, eye) = camera(mesh, options, margin);
         let overlay = skeleton
             .map(|s| overlay_triangles(s, view_proj, options))
             .unwrap_or_default();
@@ -407,7 +426,7 @@ impl Renderer {
             ],
         };
         let mut image = self.draw(&vertices, &overlay, &scene, options)?;
-        if options.legend && values.is_some() {
+        if with_legend {
             legend(&mut image, mode, range);
         }
         Ok(image)

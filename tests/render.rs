@@ -205,3 +205,32 @@ fn one_renderer_draws_many_pictures_like_fresh_devices() {
         assert_eq!(reused.rgba, fresh.rgba, "{view}");
     }
 }
+
+#[test]
+fn the_legend_has_its_own_margin() {
+    if !common::gpu_available() {
+        return;
+    }
+    // A long ellipsoid fills the width: with a legend it is framed left of it, not under it.
+    let mut e = mesh::icosphere(4);
+    e.positions.iter_mut().for_each(|p| p[0] *= 3.0);
+    let x: Vec<f64> = e.positions.iter().map(|p| p[0]).collect();
+    let o = RenderOptions {
+        width: 800,
+        height: 600,
+        elevation: 0.0,
+        ..Default::default()
+    };
+    let img = render::render(&e, &Colouring::Field(x), None, &o).unwrap();
+    let m = render::legend_width(800, 600);
+    let y = img.height / 2;
+    let edge = img.width - m;
+    assert!(
+        (edge..edge + 20).all(|x| close(img.pixel(x, y), BACKGROUND, 0)),
+        "nothing drawn where the legend's margin begins"
+    );
+    assert!(
+        (edge - 120..edge).any(|x| !close(img.pixel(x, y), BACKGROUND, 0)),
+        "the mesh still reaches close to the margin"
+    );
+}
