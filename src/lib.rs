@@ -5,14 +5,18 @@
 //! one obvious call:
 //!
 //! 1. [`mesh`]: [`mesh::load`] (OBJ/OFF/PLY) or a generator; [`mesh::TriMesh::report`] for
-//!    topology, [`mesh::TriMesh::check_analysable`] to validate;
-//! 2. [`operator`]: [`operator::LaplaceBeltrami::new`] — cotangent stiffness `L`, mass `M`;
+//!    topology, [`mesh::TriMesh::prepare`] to make a real-world mesh analysable (welding,
+//!    `--repair`, components, with the way back to the input's numbering);
+//! 2. [`operator`]: [`operator::LaplaceBeltrami::new`] — cotangent stiffness `L`, mass `M`
+//!    (slivers mollified, so no NaN or ∞ can enter);
 //! 3. [`eigen`]: [`eigen::solve`] with a [`eigen::Backend`] — the lowest k pairs of
 //!    `L φ = λ M φ`, M-orthonormal, each with its f64 residual;
 //! 4. [`field`]: [`field::solve_for_adf`] (as many pairs as t needs) and [`field::adf`];
+//!    [`field::Spectra`] does both per connected component, each with its own λ₁;
 //! 5. [`reeb`]: [`reeb::reeb_graph`] of any per-vertex function on a closed surface;
 //! 6. [`skeleton`]: [`skeleton::skeletonize`] — joints, bones, hierarchy, skeleton and
-//!    segmentation (§5); [`evaluate::compare`] scores a segmentation against a reference;
+//!    segmentation (§5); [`skeleton::skeletonize_mesh`] from a mesh in one call;
+//!    [`evaluate::compare`] scores a segmentation against a reference;
 //! 7. [`output`] (`.npy`, PLY, `.seg`, skeleton JSON/OBJ) and [`render`] (PNG pictures);
 //! 8. [`batch`]: the pipeline over many meshes, resumable and shardable.
 //!
