@@ -335,8 +335,8 @@ impl Spectra {
     }
 }
 
-/// Prefixes "component i of n" to an error about one component.
-pub(crate) fn in_component(e: Error, i: usize, count: usize) -> Error {
+/// Prefixes "component i of n" (1-based in the message) to an error about one component.
+pub fn in_component(e: Error, i: usize, count: usize) -> Error {
     let at = format!("component {} of {count}", i + 1);
     match e {
         Error::InvalidMesh { context, message } => Error::InvalidMesh {

@@ -767,6 +767,9 @@ fn eigen_command(
     let start = Instant::now();
     let options = solver.options()?;
     let p = prepare(path, solver, common.quiet)?;
+    if p.input.components > 1 {
+        return eigen_each_component(&p, k, out, solver, common);
+    }
     let (op, operator_seconds) = p.single_operator("eigen", solver)?;
     let progress = Progress::terminal(common.quiet);
     let t = Instant::now();
@@ -827,6 +830,107 @@ fn eigen_command(
             println!(
                 "  wrote {}/evals.npy and {}/evecs.npy",
                 dir.display(),
+                dir.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// `eigen --components each` on a mesh of several components: one spectrum per component,
+/// written to `DIR/component_I/` (I = 1 for the largest): `evals.npy`, `evecs.npy` (rows =
+/// the component's vertices) and `vertices.npy` (uint32: the input vertex of each row). A
+/// component other than the largest with fewer than k vertices is left out with a note.
+fn eigen_each_component(
+    p: &Prepared,
+    k: usize,
+    out: Option<&Path>,
+    solver: &SolverArgs,
+    common: &Common,
+) -> Result<()> {
+    let start = Instant::now();
+    let parts = p.input.mesh.connected_components();
+    let count = parts.len();
+    let mut summaries = Vec::new();
+    for (i, c) in parts.iter().enumerate() {
+        let op = LaplaceBeltrami::new(&c.mesh, solver.mass())?;
+        let progress = Progress::terminal(common.quiet);
+        let pairs = match eigen::solve(&op, k, solver.backend(), &solver.options()?, &progress) {
+            Ok(pairs) => pairs,
+            Err(Error::TooSmall(m)) if i > 0 => {
+                progress.finish();
+                if !common.quiet {
+                    eprintln!(
+                        "adf: {}: component {} of {count} left out: {m}",
+                        p.path.display(),
+                        i + 1
+                    );
+                }
+                summaries.push(json!({ "vertices": c.mesh.num_vertices(), "left_out": m }));
+                continue;
+            }
+            Err(e) => return Err(field::in_component(e, i, count)),
+        };
+        progress.finish();
+        if let Some(dir) = out {
+            let dir = dir.join(format!("component_{}", i + 1));
+            std::fs::create_dir_all(&dir).map_err(|e| Error::Write {
+                path: dir.clone(),
+                source: e,
+            })?;
+            let files = ["evals.npy", "evecs.npy", "vertices.npy"].map(|f| dir.join(f));
+            for f in &files {
+                output::refuse_overwriting_input(f, &[&p.path])?;
+            }
+            let n = c.mesh.num_vertices();
+            output::write_npy(&files[0], &[k], |j| pairs.values[j])?;
+            output::write_npy(&files[1], &[n, k], |x| pairs.vectors[(x / k, x % k)])?;
+            let input: Vec<u32> = c
+                .vertices
+                .iter()
+                .map(|&v| p.input.vertex_origin[v as usize])
+                .collect();
+            output::write_npy_indices(&files[2], &input)?;
+        }
+        summaries.push(json!({
+            "vertices": c.mesh.num_vertices(),
+            "faces": c.mesh.num_faces(),
+            "eigenvalues": pairs.values,
+            "max_relative_residual": pairs.max_residual(),
+            "backend": pairs.stats.backend,
+        }));
+    }
+    if common.json {
+        print_json(&json!({
+            "vertices": p.input.mesh.num_vertices(),
+            "faces": p.input.mesh.num_faces(),
+            "k": k,
+            "input": input_json(p),
+            "components": summaries,
+            "seconds": { "total": start.elapsed().as_secs_f64() },
+            "peak_rss_bytes": peak_rss_bytes(),
+        }));
+    } else {
+        println!(
+            "{}: {count} components, {k} eigenpairs each in {:.2} s",
+            p.path.display(),
+            start.elapsed().as_secs_f64()
+        );
+        for (i, s) in summaries.iter().enumerate() {
+            match s["eigenvalues"].as_array() {
+                Some(values) => println!(
+                    "  component {}: {} vertices, λ₁ = {:.5e}, max relative residual {:.2e}",
+                    i + 1,
+                    s["vertices"],
+                    values.get(1).and_then(|v| v.as_f64()).unwrap_or(f64::NAN),
+                    s["max_relative_residual"].as_f64().unwrap_or(f64::NAN)
+                ),
+                None => println!("  component {}: left out", i + 1),
+            }
+        }
+        if let Some(dir) = out {
+            println!(
+                "  wrote {}/component_*/{{evals,evecs,vertices}}.npy",
                 dir.display()
             );
         }

@@ -73,6 +73,10 @@ pub fn write_atomic(
 }
 
 fn npy_header(shape: &[usize]) -> Vec<u8> {
+    npy_header_of(shape, "<f8")
+}
+
+fn npy_header_of(shape: &[usize], descr: &str) -> Vec<u8> {
     let shape_str = match shape {
         [n] => format!("({n},)"),
         dims => format!(
@@ -83,7 +87,8 @@ fn npy_header(shape: &[usize]) -> Vec<u8> {
                 .join(", ")
         ),
     };
-    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape_str}, }}");
+    let mut header =
+        format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape_str}, }}");
     // Magic (6) + version (2) + length (2) + header + '\n' is a multiple of 64.
     let total = 10 + header.len() + 1;
     header.push_str(&" ".repeat(total.div_ceil(64) * 64 - total));
@@ -103,6 +108,17 @@ pub fn write_npy(path: &Path, shape: &[usize], value: impl Fn(usize) -> f64) -> 
         w.write_all(&npy_header(shape))?;
         for i in 0..count {
             w.write_all(&value(i).to_le_bytes())?;
+        }
+        Ok(())
+    })
+}
+
+/// Writes indices as a 1-D little-endian uint32 `.npy`, atomically.
+pub fn write_npy_indices(path: &Path, values: &[u32]) -> Result<()> {
+    write_atomic(path, |w| {
+        w.write_all(&npy_header_of(&[values.len()], "<u4"))?;
+        for v in values {
+            w.write_all(&v.to_le_bytes())?;
         }
         Ok(())
     })

@@ -249,11 +249,55 @@ fn cli_components_each() {
         .collect();
     assert_eq!(values.len(), 2 * n);
     assert!((values[7] / values[n + 7] - 4.0).abs() < 1e-6);
-    // Default: the larger one only (the other's vertices NaN); eigen refuses `each`.
+    // Default: the larger one only (the other's vertices NaN).
     let o = adf_cli(&["field", p, "-t", "1", "--json", "--quiet"]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["vertices"].as_u64(), Some(n as u64));
-    let o = adf_cli(&["eigen", p, "-k", "5", "--components", "each"]);
+    // eigen: one spectrum per component, rows mapped to input vertices by vertices.npy.
+    let eig = dir.path().join("eig");
+    let o = adf_cli(&[
+        "eigen",
+        p,
+        "-k",
+        "5",
+        "--components",
+        "each",
+        "--json",
+        "--quiet",
+        "--out",
+        eig.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let comps = v["components"].as_array().unwrap();
+    let l1 = |c: usize| comps[c]["eigenvalues"][1].as_f64().unwrap();
+    assert!((l1(1) / l1(0) - 4.0).abs() < 1e-9);
+    for (c, first_input_vertex) in [(1, n as u32), (2, 0)] {
+        let d = eig.join(format!("component_{c}"));
+        let (shape, _) = adf::output::read_npy(&d.join("evecs.npy")).unwrap();
+        assert_eq!(shape, vec![n, 5]);
+        let bytes = std::fs::read(d.join("vertices.npy")).unwrap();
+        let header = 10 + u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+        assert!(String::from_utf8_lossy(&bytes[..header]).contains("'<u4'"));
+        let ids: Vec<u32> = bytes[header..]
+            .chunks_exact(4)
+            .map(|b| u32::from_le_bytes(b.try_into().unwrap()))
+            .collect();
+        // The larger sphere (component 1) is the second in the file.
+        assert_eq!(ids.len(), n);
+        assert_eq!(ids[0], first_input_vertex);
+        assert!(ids.windows(2).all(|w| w[1] == w[0] + 1));
+    }
+    let o = adf_cli(&[
+        "render",
+        p,
+        "--components",
+        "each",
+        "--eigenvector",
+        "1",
+        "--out",
+        dir.path().join("e.png").to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(4));
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(
