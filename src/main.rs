@@ -1353,6 +1353,11 @@ fn run_skeleton(
                 },
                 other => other,
             })?;
+    if !common.quiet {
+        for n in &analysis.left_out {
+            eprintln!("adf: {}: {n}", path.display());
+        }
+    }
     let s = &analysis.skeleton;
     let json = json!({
         "vertices": p.input.mesh.num_vertices(),
@@ -1361,7 +1366,7 @@ fn run_skeleton(
         "backend": spectra.main().stats.backend,
         "eigenpairs": spectra.eigenpairs(),
         "components": components_json(&spectra),
-        "left_out": spectra.notes,
+        "left_out": spectra.notes.iter().chain(&analysis.left_out).collect::<Vec<_>>(),
         "levels": s.levels,
         "epsilons": s.epsilons,
         "kappa": options.kappa,

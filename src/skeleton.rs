@@ -542,6 +542,8 @@ pub struct Analysis {
     pub segments: usize,
     /// Bones grafted at each refinement level (first entry: the coarse level's bones).
     pub bones_per_level: Vec<usize>,
+    /// Components left out of a multi-component analysis, one sentence each.
+    pub left_out: Vec<String>,
 }
 
 /// Computes the skeleton and segmentation of a mesh from ADF values of each level (coarse
@@ -579,6 +581,7 @@ pub fn analyse(
         face_labels,
         segments,
         bones_per_level,
+        left_out: Vec::new(),
     })
 }
 
@@ -954,7 +957,9 @@ fn level_set_centre(
 /// into one analysis of the whole mesh: node and bone ids run on from one component to the
 /// next, vertex lists are the whole mesh's, segment labels are numbered on (a component
 /// left out for being too small is one segment of its own). `levels` is the longest list of
-/// levels any component used, `epsilons` are the largest component's.
+/// levels any component used, `epsilons` are the largest component's. A component other
+/// than the largest that cannot be skeletonised (an open surface) is left out the same way,
+/// with a note in `left_out`.
 pub fn skeletonize_spectra(
     mesh: &TriMesh,
     spectra: &crate::field::Spectra,
@@ -972,23 +977,39 @@ pub fn skeletonize_spectra(
         face_labels: vec![0; mesh.num_faces()],
         segments: 0,
         bones_per_level: Vec::new(),
+        left_out: Vec::new(),
     };
     for (i, part) in spectra.parts.iter().enumerate() {
         let c = &part.component;
-        let Some(pairs) = &part.pairs else {
+        // A component left out gets one segment of its own and no skeleton.
+        let leave_out = |merged: &mut Analysis, why: Option<String>| {
             for &f in &c.faces {
                 merged.face_labels[f as usize] = merged.segments as u32;
             }
             merged.segments += 1;
+            if let Some(why) = why {
+                merged.left_out.push(format!(
+                    "component {} of {count} ({} vertices) has no skeleton: {why}",
+                    i + 1,
+                    c.mesh.num_vertices()
+                ));
+            }
+        };
+        let Some(pairs) = &part.pairs else {
+            leave_out(&mut merged, None); // already reported by the spectra
             continue;
         };
-        let a = skeletonize(&c.mesh, &part.op, pairs, options, adf_options).map_err(|e| {
-            if count > 1 {
-                crate::field::in_component(e, i, count)
-            } else {
-                e
+        let a = match skeletonize(&c.mesh, &part.op, pairs, options, adf_options) {
+            Ok(a) => a,
+            // A minor component the skeleton cannot handle (open, say) is left out; the
+            // largest failing fails the whole analysis.
+            Err(Error::InvalidMesh { message, .. }) if i > 0 => {
+                leave_out(&mut merged, Some(message));
+                continue;
             }
-        })?;
+            Err(e) if count > 1 => return Err(crate::field::in_component(e, i, count)),
+            Err(e) => return Err(e),
+        };
         let to_mesh =
             |v: &[u32]| -> Vec<u32> { v.iter().map(|&x| c.vertices[x as usize]).collect() };
         let (node_base, bone_base) = (merged.skeleton.nodes.len(), merged.skeleton.bones.len());

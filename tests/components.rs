@@ -341,3 +341,38 @@ fn cli_components_each() {
             .all(|b| b.from < s.nodes.len() && b.to < s.nodes.len())
     );
 }
+
+#[test]
+fn an_open_minor_component_has_no_skeleton_but_the_rest_does() {
+    // An ellipsoid and, beside it, a small open square (no skeleton on an open surface).
+    let mut long = mesh::icosphere(4);
+    for p in &mut long.positions {
+        p[0] *= 2.5;
+    }
+    let whole = side_by_side(&[(long.clone(), 1.0, 0.0), (mesh::grid_square(6), 0.5, 5.0)]);
+    let options = SkeletonOptions::default();
+    let spectra = solve(&whole, options.t_min());
+    let a =
+        skeleton::skeletonize_spectra(&whole, &spectra, &options, &AdfOptions::default()).unwrap();
+    assert_eq!(
+        (a.skeleton.bones.len(), a.skeleton.count(NodeKind::Tip)),
+        (1, 2)
+    );
+    assert_eq!(a.left_out.len(), 1);
+    assert!(
+        a.left_out[0].contains("component 2 of 2"),
+        "{:?}",
+        a.left_out
+    );
+    // The square's faces are one segment of their own.
+    let square: std::collections::BTreeSet<u32> =
+        a.face_labels[long.num_faces()..].iter().copied().collect();
+    assert_eq!(square.len(), 1);
+    assert!(!a.face_labels[..long.num_faces()].contains(square.first().unwrap()));
+    // The open part being the largest is still an error.
+    let whole = side_by_side(&[(long, 0.2, 0.0), (mesh::grid_square(6), 5.0, 5.0)]);
+    let spectra = solve(&whole, options.t_min());
+    assert!(
+        skeleton::skeletonize_spectra(&whole, &spectra, &options, &AdfOptions::default()).is_err()
+    );
+}
