@@ -583,6 +583,13 @@ fn peak_rss_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// A command's JSON summary with the process's peak memory so far added.
+fn print_json_with_peak_memory(v: &Value) {
+    let mut v = v.clone();
+    v["peak_rss_bytes"] = json!(peak_rss_bytes());
+    print_json(&v);
+}
+
 fn print_json(v: &Value) {
     println!("{}", serde_json::to_string_pretty(v).unwrap());
 }
@@ -1094,9 +1101,7 @@ fn field_command(
         default_picture().render(&p.input.mesh, &colouring, None, solver.adapter.clone(), o)?;
     }
     if common.json {
-        let mut v = r.json.clone();
-        v["peak_rss_bytes"] = json!(peak_rss_bytes());
-        print_json(&v);
+        print_json_with_peak_memory(&r.json);
     } else {
         let l1: Vec<String> = r
             .spectra
@@ -1405,9 +1410,7 @@ fn skeleton_command(
         output::write_skeleton_obj(o, &r.analysis.skeleton)?;
     }
     if common.json {
-        let mut v = r.json.clone();
-        v["peak_rss_bytes"] = json!(peak_rss_bytes());
-        print_json(&v);
+        print_json_with_peak_memory(&r.json);
     } else {
         let s = &r.analysis.skeleton;
         println!(
@@ -1453,9 +1456,7 @@ fn segment_command(
         output::write_ply_with_face_labels(o, &r.p.input.mesh, &r.analysis.face_labels)?;
     }
     if common.json {
-        let mut v = r.json.clone();
-        v["peak_rss_bytes"] = json!(peak_rss_bytes());
-        print_json(&v);
+        print_json_with_peak_memory(&r.json);
     } else {
         println!(
             "{}: {} segments over {} faces",

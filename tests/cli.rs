@@ -488,6 +488,15 @@ fn render_and_png_shortcuts() {
     );
 }
 
+/// A temporary folder with a 40,962-vertex sphere `s.obj` and the path of an output folder.
+fn sphere_40k_fixture() -> (tempfile::TempDir, std::path::PathBuf, std::path::PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("s.obj");
+    adf::output::write_obj(&mesh, &adf::mesh::icosphere(6)).unwrap();
+    let out = dir.path().join("out");
+    (dir, mesh, out)
+}
+
 /// `adf eigen MESH -k K --out OUT --quiet` in the background (stderr captured).
 fn spawn_eigen(mesh: &Path, out: &Path, k: &str) -> std::process::Child {
     Command::new(env!("CARGO_BIN_EXE_adf"))
@@ -504,10 +513,7 @@ fn spawn_eigen(mesh: &Path, out: &Path, k: &str) -> std::process::Child {
 fn a_killed_run_leaves_the_previous_output_intact() {
     // evecs.npy of a 40,962-vertex sphere at k = 100 is 33 MB: kills at several moments,
     // some of them while it is being written, must leave the earlier file whole.
-    let dir = tempfile::tempdir().unwrap();
-    let mesh = dir.path().join("s.obj");
-    adf::output::write_obj(&mesh, &adf::mesh::icosphere(6)).unwrap();
-    let out = dir.path().join("out");
+    let (_dir, mesh, out) = sphere_40k_fixture();
     let run = |k: &str| spawn_eigen(&mesh, &out, k);
     assert!(run("20").wait().unwrap().success());
     let evecs = out.join("evecs.npy");
@@ -554,10 +560,7 @@ fn leftovers(dir: &Path) -> Vec<String> {
 
 #[test]
 fn ctrl_c_stops_at_once_and_leaves_no_partial_files() {
-    let dir = tempfile::tempdir().unwrap();
-    let mesh = dir.path().join("s.obj");
-    adf::output::write_obj(&mesh, &adf::mesh::icosphere(6)).unwrap();
-    let out = dir.path().join("out");
+    let (_dir, mesh, out) = sphere_40k_fixture();
     let run = |k: &str| spawn_eigen(&mesh, &out, k);
     assert!(run("10").wait().unwrap().success());
     let evecs = out.join("evecs.npy");

@@ -342,14 +342,9 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
         let guard = (k / 5).max(16);
         let m = (k + guard).div_ceil(w) * w;
         let dense = n <= super::lanczos::DENSE_MAX_VERTICES || 3 * m > n;
-        // Dense: matrix, eigenvectors, workspace; else the f64 results and refinement blocks
-        // on the host (the device's own limits are checked by the device).
-        let bytes = if dense {
-            3.0 * 8.0 * (n as f64).powi(2)
-        } else {
-            8.0 * n as f64 * (k + 3 * w) as f64
-        };
-        super::check_memory(bytes, &format!("k = {k} on {n} vertices"))?;
+        // Iterative: the f64 results and refinement blocks on the host (the device's own
+        // limits are checked by the device).
+        super::check_solve_memory(n, k, dense, k + 3 * w)?;
         if dense {
             // Too small for subspace iteration to make sense: the dense path, labelled.
             let mut pairs = super::dense::solve(op, k)?;

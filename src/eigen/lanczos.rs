@@ -261,13 +261,8 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
         // extra orthogonalisation costs less than the solves it saves).
         let m = round_up((3 * k).max(k + 3 * b));
         let dense = self.factor.is_none() || use_dense(n, m + b);
-        // Dense: the matrix, its eigenvectors and workspace; else the Krylov basis and blocks.
-        let bytes = if dense {
-            3.0 * 8.0 * (n as f64).powi(2)
-        } else {
-            8.0 * n as f64 * (m + 3 * b) as f64
-        };
-        super::check_memory(bytes, &format!("k = {k} on {n} vertices"))?;
+        // Iterative: the Krylov basis and its blocks.
+        super::check_solve_memory(n, k, dense, m + 3 * b)?;
         if dense {
             let mut pairs = dense::solve(self.op, k)?;
             pairs.stats.shift = self.sigma;

@@ -289,7 +289,18 @@ pub(crate) fn parallelism(threads: usize) -> faer::Par {
 /// Refuses a solve whose working set (`bytes`, estimated) exceeds the memory this machine
 /// has available (Linux `MemAvailable`; unchecked elsewhere), before anything is allocated:
 /// an allocation that large would abort the process instead of giving an error.
-pub(crate) fn check_memory(bytes: f64, what: &str) -> Result<()> {
+/// [`check_memory`] for a solve of `k` pairs on `n` vertices: dense (the matrix, its
+/// eigenvectors and workspace, 24·n² bytes) or iterative with `columns` f64 vectors of n.
+pub(crate) fn check_solve_memory(n: usize, k: usize, dense: bool, columns: usize) -> Result<()> {
+    let bytes = if dense {
+        3.0 * 8.0 * (n as f64).powi(2)
+    } else {
+        8.0 * n as f64 * columns as f64
+    };
+    check_memory(bytes, &format!("k = {k} on {n} vertices"))
+}
+
+fn check_memory(bytes: f64, what: &str) -> Result<()> {
     let available = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| {
         let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
         line.split_whitespace().nth(1)?.parse::<f64>().ok()
