@@ -232,7 +232,7 @@ pub struct Spectra {
 impl Spectra {
     /// Solves every component for the ADF down to `t_min` (see [`solve_for_adf`]). A
     /// component other than the largest that is too small for `t_min` is left out with a
-    /// note; the largest being too small is an error.
+    /// note (its ADF values are NaN); the largest being too small is an error.
     pub fn solve(
         mesh: &TriMesh,
         mass: crate::operator::MassKind,
@@ -241,6 +241,32 @@ impl Spectra {
         backend: Backend,
         eigen_options: &EigenOptions,
         progress: &Progress,
+    ) -> Result<Spectra> {
+        Self::solve_each(mesh, mass, |op| {
+            solve_for_adf(op, t_min, options, backend, eigen_options, progress)
+        })
+    }
+
+    /// The lowest `k` eigenpairs of every component (see [`eigen::solve`]), with the same
+    /// rule for components too small for `k`.
+    pub fn solve_k(
+        mesh: &TriMesh,
+        mass: crate::operator::MassKind,
+        k: usize,
+        backend: Backend,
+        eigen_options: &EigenOptions,
+        progress: &Progress,
+    ) -> Result<Spectra> {
+        Self::solve_each(mesh, mass, |op| {
+            eigen::solve(op, k, backend, eigen_options, progress)
+        })
+    }
+
+    /// One operator and one `solve` per component, largest first.
+    fn solve_each(
+        mesh: &TriMesh,
+        mass: crate::operator::MassKind,
+        solve: impl Fn(&LaplaceBeltrami) -> Result<Eigenpairs>,
     ) -> Result<Spectra> {
         let components = mesh.connected_components();
         let count = components.len();
@@ -252,11 +278,11 @@ impl Spectra {
             let op = LaplaceBeltrami::new(&component.mesh, mass)?;
             operator_seconds += t0.elapsed().as_secs_f64();
             let t1 = std::time::Instant::now();
-            let pairs = match solve_for_adf(&op, t_min, options, backend, eigen_options, progress) {
+            let pairs = match solve(&op) {
                 Ok(p) => Some(p),
                 Err(Error::TooSmall(m)) if i > 0 => {
                     notes.push(format!(
-                        "component {} of {count} ({} vertices) left out (values NaN): {m}",
+                        "component {} of {count} ({} vertices) left out: {m}",
                         i + 1,
                         component.mesh.num_vertices()
                     ));

@@ -856,29 +856,29 @@ fn eigen_each_component(
     common: &Common,
 ) -> Result<()> {
     let start = Instant::now();
-    let parts = p.input.mesh.connected_components();
-    let count = parts.len();
+    let progress = Progress::terminal(common.quiet);
+    let spectra = field::Spectra::solve_k(
+        &p.input.mesh,
+        solver.mass(),
+        k,
+        solver.backend(),
+        &solver.options()?,
+        &progress,
+    )?;
+    progress.finish();
+    if !common.quiet {
+        for n in &spectra.notes {
+            eprintln!("adf: {}: {n}", p.path.display());
+        }
+    }
+    let count = spectra.parts.len();
     let mut summaries = Vec::new();
-    for (i, c) in parts.iter().enumerate() {
-        let op = LaplaceBeltrami::new(&c.mesh, solver.mass())?;
-        let progress = Progress::terminal(common.quiet);
-        let pairs = match eigen::solve(&op, k, solver.backend(), &solver.options()?, &progress) {
-            Ok(pairs) => pairs,
-            Err(Error::TooSmall(m)) if i > 0 => {
-                progress.finish();
-                if !common.quiet {
-                    eprintln!(
-                        "adf: {}: component {} of {count} left out: {m}",
-                        p.path.display(),
-                        i + 1
-                    );
-                }
-                summaries.push(json!({ "vertices": c.mesh.num_vertices(), "left_out": m }));
-                continue;
-            }
-            Err(e) => return Err(field::in_component(e, i, count)),
+    for (i, part) in spectra.parts.iter().enumerate() {
+        let c = &part.component;
+        let Some(pairs) = &part.pairs else {
+            summaries.push(json!({ "vertices": c.mesh.num_vertices(), "left_out": true }));
+            continue;
         };
-        progress.finish();
         if let Some(dir) = out {
             let dir = dir.join(format!("component_{}", i + 1));
             std::fs::create_dir_all(&dir).map_err(|e| Error::Write {
@@ -914,7 +914,8 @@ fn eigen_each_component(
             "k": k,
             "input": input_json(p),
             "components": summaries,
-            "seconds": { "total": start.elapsed().as_secs_f64() },
+            "left_out": spectra.notes,
+            "seconds": { "operator": spectra.operator_seconds, "solve": spectra.solve_seconds, "total": start.elapsed().as_secs_f64() },
             "peak_rss_bytes": peak_rss_bytes(),
         }));
     } else {
