@@ -41,6 +41,13 @@ pub enum Error {
     /// A numerical failure (factorisation, non-convergence).
     #[error("{0}")]
     Numerical(String),
+    /// The request needs more memory than the machine has available (refused before
+    /// anything was allocated).
+    #[error("{0}")]
+    OutOfMemory(String),
+    /// The work was cancelled (Ctrl-C, or a front end's cancellation flag).
+    #[error("interrupted")]
+    Interrupted,
     /// The GPU (or its driver) is missing, too small, or failed mid-run.
     #[error("GPU: {0}")]
     Device(String),
@@ -78,13 +85,14 @@ impl Error {
 
     /// Process exit code the CLI uses for this error: 3 for bad input (the file or the mesh),
     /// 4 for requests that cannot be met, 5 for GPU trouble (no adapter, out of memory, device
-    /// lost: `--backend cpu` is the way out), 1 for everything else. (2 is clap's usage error.)
+    /// lost: `--backend cpu` is the way out), 130 when interrupted, 1 for everything else. (2 is clap's usage error.)
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Io { .. } | Error::Parse { .. } | Error::InvalidMesh { .. } => 3,
-            Error::InvalidRequest(_) | Error::TooSmall(_) => 4,
+            Error::InvalidRequest(_) | Error::TooSmall(_) | Error::OutOfMemory(_) => 4,
             Error::Device(_) => 5,
             Error::Numerical(_) | Error::Write { .. } => 1,
+            Error::Interrupted => 130,
         }
     }
 }

@@ -18,7 +18,9 @@
 //!    segmentation (§5); [`skeleton::skeletonize_mesh`] from a mesh in one call;
 //!    [`evaluate::compare`] scores a segmentation against a reference;
 //! 7. [`output`] (`.npy`, PLY, `.seg`, skeleton JSON/OBJ) and [`render`] (PNG pictures);
-//! 8. [`batch`]: the pipeline over many meshes, resumable and shardable.
+//! 8. [`batch`]: the pipeline over many meshes, resumable and shardable;
+//! 9. [`pipeline`]: the calls the front ends (CLI, Python) share — settings, prepared
+//!    meshes, results in the input's numbering and the JSON summaries.
 //!
 //! Conventions: `L` is positive semi-definite (`L_ii = Σ_j w_ij`, `L_ij = −w_ij`,
 //! `w_ij = ½(cot α + cot β)`), so eigenvalues are ≥ 0 and the unit sphere's approach
@@ -54,6 +56,7 @@ pub mod field;
 pub mod mesh;
 pub mod operator;
 pub mod output;
+pub mod pipeline;
 pub mod progress;
 pub mod reeb;
 pub mod render;

@@ -151,6 +151,10 @@ pub struct LaplaceBeltrami {
     pub mollified_faces: usize,
     /// δ added to every edge length (0 when no triangle needed it).
     pub mollification: f64,
+    /// `L_ii − Σ_{j≠i} w_ij` per row for an operator given as matrices
+    /// ([`LaplaceBeltrami::from_matrices`]) whose rows need not sum to zero (e.g. `L + εM`);
+    /// empty for a mesh's operator (`L·1 = 0`).
+    pub diagonal_excess: Vec<f64>,
 }
 
 /// ε of the mollification, relative to the mean edge length (Sharp & Crane's default).
@@ -161,6 +165,33 @@ fn opposite_lengths(mesh: &TriMesh, f: &[u32; 3]) -> [f64; 3] {
     let p = f.map(|v| mesh.positions[v as usize]);
     [0, 1, 2].map(|k| norm(sub(p[(k + 2) % 3], p[(k + 1) % 3])))
 }
+
+/// Finite entries and `|A_ij − A_ji| ≤ 1e-10 · max|A|`, or an error naming the first pair.
+fn check_symmetric(a: &CsrMatrix, name: &str) -> Result<()> {
+    if let Some(p) = a.vals.iter().position(|v| !v.is_finite()) {
+        return Err(Error::InvalidRequest(format!(
+            "{name} has a non-finite entry ({})",
+            a.vals[p]
+        )));
+    }
+    let scale = a.vals.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for i in 0..a.n {
+        for p in a.row_ptr[i]..a.row_ptr[i + 1] {
+            let j = a.cols[p] as usize;
+            let (v, w) = (a.vals[p], a.get(j, i));
+            if (v - w).abs() > SYMMETRY_TOLERANCE * scale {
+                return Err(Error::InvalidRequest(format!(
+                    "{name} is not symmetric: {name}[{i},{j}] = {v:e} but {name}[{j},{i}] = {w:e} \
+                     (tolerance {SYMMETRY_TOLERANCE:e} × max|{name}|)"
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Relative asymmetry accepted in matrices given to [`LaplaceBeltrami::from_matrices`].
+pub const SYMMETRY_TOLERANCE: f64 = 1e-10;
 
 /// Area from edge lengths (Kahan's stable Heron formula).
 fn heron(l: [f64; 3]) -> f64 {
@@ -262,6 +293,7 @@ impl LaplaceBeltrami {
             area,
             mollified_faces: mollified,
             mollification: delta,
+            diagonal_excess: Vec::new(),
         })
     }
 
@@ -270,9 +302,9 @@ impl LaplaceBeltrami {
         self.stiffness.n
     }
 
-    /// `y = L x` in edge-difference form `Σ_j w_ij (x_i − x_j)`: exact zero on constants and
-    /// no cancellation between a large diagonal and its row, which keeps small eigenvalues'
-    /// relative accuracy.
+    /// `y = L x` in edge-difference form `Σ_j w_ij (x_i − x_j)` (plus the diagonal excess of
+    /// an operator given as matrices): exact zero on constants and no cancellation between
+    /// a large diagonal and its row, which keeps small eigenvalues' relative accuracy.
     pub fn apply_stiffness(&self, x: &[f64], y: &mut [f64]) {
         let l = &self.stiffness;
         for i in 0..l.n {
@@ -284,8 +316,74 @@ impl LaplaceBeltrami {
                     s -= l.vals[p] * (xi - x[j]);
                 }
             }
-            y[i] = s;
+            y[i] = s + self.diagonal_excess.get(i).map_or(0.0, |d| d * xi);
         }
+    }
+
+    /// An operator from given matrices: `L` symmetric positive semi-definite, `M` symmetric
+    /// positive definite (diagonal → lumped, else a general sparse mass), both n×n CSR,
+    /// duplicates summed. Checked: square and matching shapes, finite entries, symmetry to
+    /// `1e-10 × max|entry|`, positive diagonals, rows of `L` that do not sum to zero kept
+    /// exactly (as [`LaplaceBeltrami::diagonal_excess`]). Indefiniteness beyond that shows
+    /// in the factorisation or in negative eigenvalues (see [`crate::pipeline::eigsh`]).
+    pub fn from_matrices(stiffness: CsrMatrix, mass: CsrMatrix) -> Result<Self> {
+        let n = stiffness.n;
+        if mass.n != n {
+            return Err(Error::InvalidRequest(format!(
+                "L is {n}×{n} but M is {}×{}",
+                mass.n, mass.n
+            )));
+        }
+        check_symmetric(&stiffness, "L")?;
+        check_symmetric(&mass, "M")?;
+        for i in 0..n {
+            let (d, m) = (stiffness.get(i, i), mass.get(i, i));
+            if d < 0.0 {
+                return Err(Error::InvalidRequest(format!(
+                    "L is not positive semi-definite: L[{i},{i}] = {d:e} < 0 (adf uses the \
+                     positive semi-definite sign convention; pass −L if yours is negative)"
+                )));
+            }
+            if !(m > 0.0) {
+                return Err(Error::InvalidRequest(format!(
+                    "M is not positive definite: M[{i},{i}] = {m:e}"
+                )));
+            }
+        }
+        let diagonal_only = (0..n).all(|i| {
+            (mass.row_ptr[i]..mass.row_ptr[i + 1])
+                .all(|p| mass.cols[p] as usize == i || mass.vals[p] == 0.0)
+        });
+        let area = mass.vals.iter().sum::<f64>();
+        if !(area > 0.0 && area.is_finite()) {
+            return Err(Error::InvalidRequest(format!(
+                "M is not positive definite: 1ᵀM1 = {area:e}"
+            )));
+        }
+        let excess: Vec<f64> = (0..n)
+            .map(|i| {
+                (stiffness.row_ptr[i]..stiffness.row_ptr[i + 1])
+                    .map(|p| stiffness.vals[p])
+                    .sum::<f64>()
+            })
+            .collect();
+        let mass = if diagonal_only {
+            Mass::Lumped((0..n).map(|i| mass.get(i, i)).collect())
+        } else {
+            Mass::Fem(mass)
+        };
+        Ok(LaplaceBeltrami {
+            stiffness,
+            mass,
+            area,
+            mollified_faces: 0,
+            mollification: 0.0,
+            diagonal_excess: if excess.iter().all(|&d| d == 0.0) {
+                Vec::new()
+            } else {
+                excess
+            },
+        })
     }
 
     /// A shift of the scale of λ₁, `4π / area` (the unit sphere's is 1, λ₁ = 2), used by

@@ -373,7 +373,14 @@ pub fn write_skeleton_obj(path: &Path, skeleton: &crate::skeleton::Skeleton) -> 
 /// nodes.
 pub fn read_skeleton_json(path: &Path) -> Result<crate::skeleton::Skeleton> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let s: crate::skeleton::Skeleton = serde_json::from_slice(&bytes)
+    parse_skeleton_json(&bytes, path)
+}
+
+/// Parses a skeleton from JSON text (as [`write_skeleton_json`] writes it); errors name
+/// `what` (a file, or a description of where the text came from).
+pub fn parse_skeleton_json(bytes: &[u8], what: &Path) -> Result<crate::skeleton::Skeleton> {
+    let path = what;
+    let s: crate::skeleton::Skeleton = serde_json::from_slice(bytes)
         .map_err(|e| Error::parse(path, format!("not an adf skeleton: {e}")))?;
     for b in &s.bones {
         if b.from >= s.nodes.len() || b.to >= s.nodes.len() {

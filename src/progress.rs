@@ -1,13 +1,22 @@
 //! Progress reporting for long work: a bar on a terminal, nothing when piped or quiet.
 
+//!
+//! A [`Progress`] also carries an optional cancellation flag: front ends that cannot stop
+//! the process (the Python module) set it, and long loops return [`Error::Interrupted`] at
+//! their next [`Progress::check`].
+
+use crate::error::{Error, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// A progress sink. [`Progress::hidden`] for libraries and tests; [`Progress::terminal`]
 /// draws on stderr when it is a terminal.
 #[derive(Clone)]
 pub struct Progress {
     bar: ProgressBar,
+    cancel: Option<Arc<AtomicBool>>,
 }
 
 impl Progress {
@@ -15,6 +24,22 @@ impl Progress {
     pub fn hidden() -> Self {
         Progress {
             bar: ProgressBar::hidden(),
+            cancel: None,
+        }
+    }
+
+    /// The same sink, stopping with [`Error::Interrupted`] once `flag` is set.
+    pub fn with_cancel(mut self, flag: Arc<AtomicBool>) -> Self {
+        self.cancel = Some(flag);
+        self
+    }
+
+    /// `Err(Error::Interrupted)` once cancellation was asked for; long loops call this
+    /// between steps (an atomic load: cheap enough for every block).
+    pub fn check(&self) -> Result<()> {
+        match &self.cancel {
+            Some(flag) if flag.load(Ordering::Relaxed) => Err(Error::Interrupted),
+            _ => Ok(()),
         }
     }
 
@@ -31,7 +56,7 @@ impl Progress {
             .unwrap(),
         );
         bar.enable_steady_tick(std::time::Duration::from_millis(200));
-        Progress { bar }
+        Progress { bar, cancel: None }
     }
 
     /// Starts a stage with `total` steps.

@@ -134,6 +134,7 @@ fn unmollified_slivers_make_the_f32_solver_fail_loudly() {
         area,
         mollified_faces: 0,
         mollification: 0.0,
+        diagonal_excess: Vec::new(),
     };
     let max_weight = op.stiffness.vals.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     assert!(max_weight > 1e4, "{max_weight}");

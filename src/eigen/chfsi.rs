@@ -390,6 +390,7 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
         let mut iterations = 0;
         progress.stage("eigen", k as u64);
         loop {
+            progress.check()?;
             iterations += 1;
             if iterations > self.options.max_restarts.max(1) {
                 return Err(Error::Numerical(format!(
@@ -610,6 +611,7 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
                 k as u64,
                 format!("refining panel {}/{}", q + 1, wanted_panels),
             );
+            progress.check()?;
         }
         t.refine += tic.elapsed().as_secs_f64();
 

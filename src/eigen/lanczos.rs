@@ -321,6 +321,7 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                 stats.orthogonalise_seconds += t.elapsed().as_secs_f64();
                 start += b;
                 since_check += 1;
+                progress.check()?;
                 // A Rayleigh–Ritz check every few blocks once the basis could hold the answer:
                 // it costs one small eigenproblem and saves the rest of the cycle.
                 if start < m && start >= 2 * k && since_check >= 4 {

@@ -306,7 +306,7 @@ fn check_memory(bytes: f64, what: &str) -> Result<()> {
         line.split_whitespace().nth(1)?.parse::<f64>().ok()
     });
     match available {
-        Some(kb) if bytes > kb * 1024.0 => Err(Error::InvalidRequest(format!(
+        Some(kb) if bytes > kb * 1024.0 => Err(Error::OutOfMemory(format!(
             "{what} needs about {:.1} GB of memory but {:.1} GB are available; ask for fewer \
              eigenpairs (for the ADF: a larger t)",
             bytes / 1e9,
@@ -317,9 +317,27 @@ fn check_memory(bytes: f64, what: &str) -> Result<()> {
 }
 
 pub(crate) fn available_cores() -> usize {
-    std::thread::available_parallelism()
+    let cores = std::thread::available_parallelism()
         .map(|n| n.get())
-        .unwrap_or(1)
+        .unwrap_or(1);
+    match THREAD_LIMIT.with(|l| l.get()) {
+        0 => cores,
+        limit => limit.min(cores),
+    }
+}
+
+thread_local! {
+    /// Threads the column-parallel helpers may use on this thread (0: all cores).
+    static THREAD_LIMIT: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+/// Runs `f` with the solver's own helper threads capped at `threads` (0: all cores), so that
+/// `threads = 1` means one core (dataset pipelines run one solve per core).
+pub fn with_threads<T>(threads: usize, f: impl FnOnce() -> T) -> T {
+    let old = THREAD_LIMIT.with(|l| l.replace(threads));
+    let out = f();
+    THREAD_LIMIT.with(|l| l.set(old));
+    out
 }
 
 /// Splits the columns of `m` into `parts` contiguous groups of near-equal size, each with

@@ -57,6 +57,19 @@ impl DeviceOperator {
                     .into(),
             ));
         };
+        // The kernels use the edge-difference form alone: rows of L must sum to zero (up to
+        // what f32 cannot see anyway).
+        if let Some((i, d)) =
+            op.diagonal_excess.iter().enumerate().find(|&(i, d)| {
+                d.abs() > 1e-7 * op.stiffness.get(i, i).abs().max(f64::MIN_POSITIVE)
+            })
+        {
+            return Err(Error::InvalidRequest(format!(
+                "the gpu and cpu-iterative backends need a Laplacian whose rows sum to zero \
+                 (L·1 = 0), but row {i} sums to {d:e}; pass L without a shift (eigenvalues \
+                 of L + εM are those of L plus ε) or use backend cpu"
+            )));
+        }
         let l = &op.stiffness;
         if l.nnz() > u32::MAX as usize {
             return Err(Error::InvalidRequest(

@@ -1,0 +1,121 @@
+"""ADF, skeleton, segmentation, evaluation and pictures from Python; the same numbers as the CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import ROOT, cli, shared
+
+import adf
+
+
+def run_cli(*args: str) -> dict:
+    out = subprocess.run(
+        [str(cli()), *args, "--json", "--quiet"], check=True, capture_output=True, text=True
+    )
+    return json.loads(out.stdout)
+
+
+def test_python_and_cli_compute_the_same(tmp_path, spot):
+    mesh = ROOT / "assets" / "spot.obj"
+    V, F = spot
+    # Eigenpairs.
+    run_cli("eigen", str(mesh), "-k", "24", "--out", str(tmp_path / "e"))
+    w_cli = np.load(tmp_path / "e" / "evals.npy")
+    phi_cli = np.load(tmp_path / "e" / "evecs.npy")
+    w, phi = adf.eigen(V, F, 24)
+    np.testing.assert_allclose(w, w_cli, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(phi, phi_cli, rtol=1e-10, atol=1e-12)
+    # ADF at two scales.
+    run_cli("field", str(mesh), "-t", "1", "-t", "0.25", "--out", str(tmp_path / "f.npy"))
+    np.testing.assert_allclose(adf.adf(V, F, [1.0, 0.25]), np.load(tmp_path / "f.npy"), rtol=1e-10)
+    # Segmentation and skeleton.
+    summary = run_cli("segment", str(mesh), "--out", str(tmp_path / "s.seg"))
+    labels_cli = np.loadtxt(tmp_path / "s.seg", dtype=np.int64)
+    s = adf.skeleton(V, F)
+    np.testing.assert_array_equal(s.face_labels, labels_cli)
+    np.testing.assert_array_equal(adf.segment(V, F), labels_cli)
+    assert s.segments == summary["segments"]
+    run_cli("skeleton", str(mesh), "--out", str(tmp_path / "skel.json"))
+    skel_cli = json.loads((tmp_path / "skel.json").read_text())
+    assert json.loads(s.to_json()) == skel_cli
+    assert len(s.nodes) == len(skel_cli["nodes"]) and len(s.bones) == len(skel_cli["bones"])
+
+
+def test_prepared_meshes_map_back_to_the_input_numbering(tmp_path):
+    # Unreferenced vertices are dropped by preparation: NaN rows in both front ends.
+    mesh = shared("meshes", "flawed", "bunny_stanford_orig.obj")
+    V, F = adf.load(mesh)
+    run_cli("field", str(mesh), "-t", "0.5", "--out", str(tmp_path / "f.npy"))
+    ours = adf.adf(V, F, 0.5)
+    theirs = np.load(tmp_path / "f.npy")
+    assert ours.shape == (len(V),)
+    np.testing.assert_array_equal(np.isnan(ours), np.isnan(theirs))
+    assert np.isnan(ours).sum() == 1113
+    np.testing.assert_allclose(ours[~np.isnan(ours)], theirs[~np.isnan(theirs)], rtol=1e-10)
+    w, phi = adf.eigen(V, F, 8)
+    assert np.isnan(phi).any(axis=1).sum() == 1113
+
+
+def test_adf_on_the_sphere_follows_the_addition_theorem(sphere6):
+    V, F = sphere6
+    for t in (2.0, 0.5):
+        values, details = adf.adf(V, F, t, return_details=True)
+        ls = np.arange(1, 40)
+        expected = np.sum((2 * ls + 1) / (4 * np.pi) * np.exp(-t * ls * (ls + 1) / 2)
+                          * (np.exp(-t * ls * (ls + 1) / 2) >= 0.01))
+        assert np.max(np.abs(values / expected - 1)) < 2e-3, t
+        assert details["fields"][0]["t"] == t
+    both = adf.adf(V, F, [2.0, 0.5])
+    assert both.shape == (len(V), 2)
+
+
+def test_skeleton_object_and_evaluate(spot):
+    V, F = spot
+    s = adf.skeleton(V, F, t=1.0, levels=2)
+    assert s.levels == [1.0, 0.5]
+    assert s.face_labels.shape == (len(F),) and s.vertex_labels.shape == (len(V),)
+    assert set(np.unique(s.face_labels)) == set(range(s.segments))
+    assert s.count("tip") + s.count("joint") + s.count("improvement") == len(s.nodes)
+    for b in s.bones:
+        assert b.polyline.shape[1] == 3 and 0 <= b.start < len(s.nodes)
+    assert s.details["loops"] == 0  # genus 0
+    same = adf.evaluate(s.face_labels, s.face_labels)
+    assert same["rand_index_error"] == 0 and same["gce"] == 0
+    renamed = adf.evaluate(s.face_labels, (s.face_labels + 3) * 2)
+    assert renamed["rand_index_error"] == 0
+    one = adf.evaluate(s.face_labels, np.zeros(len(F), dtype=np.int64))
+    assert 0 < one["rand_index_error"] < 1
+    with pytest.raises(ValueError, match="label 5856 and 3 faces"):
+        adf.evaluate(s.face_labels, np.zeros(3, dtype=np.int64))
+    with pytest.raises(ValueError, match="-t must be positive"):
+        adf.skeleton(V, F, t=-1)
+
+
+def test_skeleton_needs_a_closed_surface():
+    V, F = adf.load(shared("meshes", "flawed", "alligator.obj"))
+    with pytest.raises(ValueError, match="closed"):
+        adf.skeleton(V, F)
+
+
+def test_render_returns_rgba_or_a_gpu_error(tmp_path, spot):
+    V, F = spot
+    try:
+        img = adf.render(V, F, adf.adf(V, F, 1.0), size=(160, 120), path=tmp_path / "a.png")
+    except adf.GpuError as e:
+        # No adapter here; where lavapipe is installed (CI) that is a failure.
+        if os.environ.get("ADF_REQUIRE_GPU") == "1":
+            raise
+        assert "adapter" in str(e)
+        print(f"SKIPPED the picture checks: {e}")
+        return
+    assert img.shape == (120, 160, 4) and img.dtype == np.uint8
+    assert (tmp_path / "a.png").stat().st_size > 0
+    seg = adf.render(V, F, segments=adf.segment(V, F), size=(80, 60))
+    assert seg.shape == (60, 80, 4)
+    with pytest.raises(ValueError, match="values has 3 entries"):
+        adf.render(V, F, np.zeros(3), size=(80, 60))

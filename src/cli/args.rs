@@ -1,0 +1,188 @@
+//! Options shared by several commands, and their translation into the library's settings.
+
+use adf::eigen::{Backend, EigenOptions};
+use adf::error::{Error, Result};
+use adf::mesh::{Components, TriMesh};
+use adf::operator::MassKind;
+use adf::pipeline::{self, Settings};
+use adf::render;
+use adf::skeleton::{self, SkeletonOptions};
+use clap::{Args, ValueEnum};
+use std::path::Path;
+
+#[derive(Args, Clone)]
+pub struct Common {
+    /// Print a JSON summary on stdout (everything else goes to stderr).
+    #[arg(long)]
+    pub json: bool,
+    /// No progress output.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum BackendArg {
+    /// Shift-invert block Lanczos on a sparse Cholesky factor (f64): the fastest CPU path.
+    Cpu,
+    /// Chebyshev-filtered subspace iteration, WGSL kernels on a GPU via wgpu (f32).
+    Gpu,
+    /// The GPU's algorithm with the CPU twins of its kernels (like-for-like comparison).
+    CpuIterative,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum MassArg {
+    Lumped,
+    Fem,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ComponentsArg {
+    Largest,
+    Each,
+    Error,
+}
+
+#[derive(Args, Clone)]
+pub struct SolverArgs {
+    /// Eigen backend.
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub backend: BackendArg,
+    /// Mass matrix.
+    #[arg(long, value_enum, default_value = "lumped")]
+    pub mass: MassArg,
+    /// Target relative residual ‖Lφ − λMφ‖ / (max(λ,λ₁)‖Mφ‖).
+    #[arg(long, default_value_t = EigenOptions::default().tolerance)]
+    pub tolerance: f64,
+    /// Krylov block size.
+    #[arg(long, default_value_t = EigenOptions::default().block_size)]
+    pub block_size: usize,
+    /// Seed of the random start block.
+    #[arg(long, default_value_t = EigenOptions::default().seed)]
+    pub seed: u64,
+    /// Threads for dense products (0 = all cores).
+    #[arg(long, default_value_t = EigenOptions::default().threads)]
+    pub threads: usize,
+    /// GPU adapter: the first whose name contains this (default: ADF_ADAPTER, else the
+    /// high-performance adapter).
+    #[arg(long)]
+    pub adapter: Option<String>,
+    /// Several connected components: keep the largest (by area), analyse each on its own
+    /// (its own λ₁), or refuse.
+    #[arg(long, value_enum, default_value = "largest")]
+    pub components: ComponentsArg,
+    /// Split non-manifold vertices and edges so the mesh becomes a manifold.
+    #[arg(long)]
+    pub repair: bool,
+}
+
+impl SolverArgs {
+    /// The library's settings for these flags.
+    pub fn settings(&self) -> Settings {
+        Settings {
+            backend: match self.backend {
+                BackendArg::Cpu => Backend::Cpu,
+                BackendArg::Gpu => Backend::Gpu,
+                BackendArg::CpuIterative => Backend::CpuIterative,
+            },
+            mass: match self.mass {
+                MassArg::Lumped => MassKind::Lumped,
+                MassArg::Fem => MassKind::Fem,
+            },
+            eigen: EigenOptions {
+                tolerance: self.tolerance,
+                block_size: self.block_size,
+                seed: self.seed,
+                threads: self.threads,
+                adapter: self.adapter.clone(),
+                ..Default::default()
+            },
+            components: match self.components {
+                ComponentsArg::Largest => Components::Largest,
+                ComponentsArg::Each => Components::Each,
+                ComponentsArg::Error => Components::Error,
+            },
+            repair: self.repair,
+        }
+    }
+}
+
+#[derive(Args, Clone)]
+pub struct SkeletonArgs {
+    /// Coarsest scale t.
+    #[arg(short, default_value_t = SkeletonOptions::default().t)]
+    pub t: f64,
+    /// ε = κμ, the joint threshold.
+    #[arg(long, default_value_t = SkeletonOptions::default().kappa)]
+    pub kappa: f64,
+    /// Levels t, t/2, … (refinement stops early when no improvement joint is left).
+    #[arg(long, conflicts_with = "t_min")]
+    pub levels: Option<usize>,
+    /// Finest t (sets the levels: t, t/2, … down to ≥ this).
+    #[arg(long)]
+    pub t_min: Option<f64>,
+}
+
+impl SkeletonArgs {
+    pub fn options(&self) -> Result<SkeletonOptions> {
+        pipeline::skeleton_options(self.t, self.kappa, self.levels, self.t_min)
+    }
+}
+
+#[derive(Args, Clone)]
+pub struct PictureArgs {
+    /// Iso-curves of the field.
+    #[arg(long, default_value_t = 10)]
+    pub isolines: u32,
+    /// front, side, back, top, or AZ,EL in degrees.
+    #[arg(long, default_value = "front")]
+    pub view: String,
+    /// Picture size WxH in pixels.
+    #[arg(long, default_value = "800x600")]
+    pub size: String,
+    /// A 2×2 contact sheet of the front, side, back and top views.
+    #[arg(long)]
+    pub grid: bool,
+}
+
+impl Default for PictureArgs {
+    /// `adf render`'s defaults (used by the `--png` shortcuts).
+    fn default() -> Self {
+        PictureArgs {
+            isolines: 10,
+            view: "front".into(),
+            size: "800x600".into(),
+            grid: false,
+        }
+    }
+}
+
+impl PictureArgs {
+    fn options(&self, adapter: Option<String>) -> Result<render::RenderOptions> {
+        let bad = || Error::InvalidRequest(format!("--size must be WxH, got {:?}", self.size));
+        let (w, h) = self.size.split_once(['x', 'X']).ok_or_else(bad)?;
+        let mut o = render::RenderOptions {
+            width: w.trim().parse().map_err(|_| bad())?,
+            height: h.trim().parse().map_err(|_| bad())?,
+            isolines: self.isolines,
+            adapter,
+            ..Default::default()
+        };
+        o.set_view(&self.view)?;
+        Ok(o)
+    }
+
+    pub fn render(
+        &self,
+        mesh: &TriMesh,
+        colouring: &render::Colouring,
+        skeleton: Option<&skeleton::Skeleton>,
+        adapter: Option<String>,
+        out: &Path,
+    ) -> Result<()> {
+        let o = self.options(adapter)?;
+        let renderer = render::Renderer::new(o.adapter.clone())?;
+        let image = pipeline::picture(&renderer, mesh, colouring, skeleton, &o, self.grid)?;
+        render::write_png(out, &image)
+    }
+}
