@@ -14,7 +14,7 @@
 //! let prepared = pipeline::prepare(&mesh, &settings).unwrap();
 //! let r = pipeline::eigen(&prepared, 9, &settings, &adf::progress::Progress::hidden()).unwrap();
 //! assert!((r.pairs.values[3] - 2.0).abs() < 0.05);
-//! assert_eq!(r.vectors_in_input_numbering().len(), 9);
+//! assert_eq!(r.vectors_flat_in_input_numbering().len(), 9 * mesh.num_vertices());
 //! ```
 
 use crate::eigen::{self, Backend, EigenOptions, Eigenpairs};
@@ -173,19 +173,23 @@ pub struct EigenResult<'a> {
 }
 
 impl EigenResult<'_> {
-    /// Column j of the eigenvectors in the input's vertex numbering (NaN rows for vertices
-    /// that were dropped), one `Vec` per pair.
-    pub fn vectors_in_input_numbering(&self) -> Vec<Vec<f64>> {
-        (0..self.pairs.len())
-            .map(|j| {
-                let col = self.pairs.vectors.col(j);
-                let col = col
-                    .try_as_col_major()
-                    .expect("eigenvectors are column-major");
-                self.prepared
-                    .vertex_values_to_input(col.as_slice(), f64::NAN)
-            })
-            .collect()
+    /// The eigenvectors in the input's vertex numbering as one buffer, pair after pair
+    /// (column-major N×k, i.e. row-major k×N): what front ends hand out without a second
+    /// copy.
+    pub fn vectors_flat_in_input_numbering(&self) -> Vec<f64> {
+        let (n, k) = (self.prepared.input_vertices, self.pairs.len());
+        let mut out = vec![f64::NAN; n * k];
+        for j in 0..k {
+            let col = self.pairs.vectors.col(j);
+            let col = col
+                .try_as_col_major()
+                .expect("eigenvectors are column-major");
+            let dst = &mut out[j * n..(j + 1) * n];
+            for (v, &x) in col.as_slice().iter().enumerate() {
+                dst[self.prepared.vertex_origin[v] as usize] = x;
+            }
+        }
+        out
     }
 
     /// The summary `adf eigen --json` prints (`total` seconds from the caller's clock).

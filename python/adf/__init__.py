@@ -31,8 +31,9 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Optional, Sequence, Union
+from typing import Any
 
 import numpy as np
 
@@ -95,7 +96,7 @@ def _options(**kw: Any) -> dict:
     return {key: value for key, value in kw.items() if value is not None}
 
 
-def load(path: Union[str, os.PathLike]) -> tuple[np.ndarray, np.ndarray]:
+def load(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     """Reads a mesh file (OBJ, OFF, PLY ASCII or binary).
 
     Returns ``(V, F)``: vertices ``(N, 3)`` float64 and faces ``(F, 3)`` int64, 0-based, as
@@ -153,11 +154,11 @@ def eigen(
     threads: int = 0,
     seed: int = _DEFAULT_SEED,
     block_size: int = 16,
-    adapter: Optional[str] = None,
+    adapter: str | None = None,
     components: str = "largest",
     repair: bool = False,
     return_details: bool = False,
-) -> Union[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, dict]]:
+) -> tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, dict]:
     """The lowest ``k`` eigenpairs of ``L φ = λ M φ`` of a mesh.
 
     Parameters
@@ -228,7 +229,7 @@ def eigsh(
     k: int = 6,
     M: Any = None,
     *,
-    sigma: Optional[float] = None,
+    sigma: float | None = None,
     which: str = "LM",
     return_eigenvectors: bool = True,
     backend: str = "cpu",
@@ -302,7 +303,7 @@ def eigsh(
 def adf(
     vertices: Any,
     faces: Any,
-    t: Union[float, Sequence[float]],
+    t: float | Sequence[float],
     *,
     delta: float = 0.01,
     backend: str = "cpu",
@@ -310,7 +311,7 @@ def adf(
     tolerance: float = 1e-8,
     threads: int = 0,
     seed: int = _DEFAULT_SEED,
-    adapter: Optional[str] = None,
+    adapter: str | None = None,
     components: str = "largest",
     repair: bool = False,
     return_details: bool = False,
@@ -443,13 +444,13 @@ def skeleton(
     *,
     t: float = 1.0,
     kappa: float = 0.05,
-    levels: Optional[int] = None,
-    t_min: Optional[float] = None,
+    levels: int | None = None,
+    t_min: float | None = None,
     backend: str = "cpu",
     tolerance: float = 1e-8,
     threads: int = 0,
     seed: int = _DEFAULT_SEED,
-    adapter: Optional[str] = None,
+    adapter: str | None = None,
     components: str = "largest",
     repair: bool = False,
 ) -> Skeleton:
@@ -478,13 +479,13 @@ def segment(
     *,
     t: float = 1.0,
     kappa: float = 0.05,
-    levels: Optional[int] = None,
-    t_min: Optional[float] = None,
+    levels: int | None = None,
+    t_min: float | None = None,
     backend: str = "cpu",
     tolerance: float = 1e-8,
     threads: int = 0,
     seed: int = _DEFAULT_SEED,
-    adapter: Optional[str] = None,
+    adapter: str | None = None,
     components: str = "largest",
     repair: bool = False,
 ) -> np.ndarray:
@@ -524,16 +525,16 @@ def render(
     faces: Any,
     values: Any = None,
     *,
-    t: Optional[float] = None,
+    t: float | None = None,
     signed: bool = False,
     segments: Any = None,
-    skeleton: Optional[Skeleton] = None,
+    skeleton: Skeleton | None = None,
     view: str = "front",
     size: tuple[int, int] = (800, 600),
     isolines: int = 10,
     grid: bool = False,
-    path: Union[str, os.PathLike, None] = None,
-    adapter: Optional[str] = None,
+    path: str | os.PathLike | None = None,
+    adapter: str | None = None,
 ) -> np.ndarray:
     """A picture of the mesh: per-vertex ``values`` (viridis with iso-curves and legend, or
     blue–white–red symmetric about 0 with ``signed=True``), ``segments`` (one label per

@@ -1,6 +1,6 @@
 """Type stubs of the native module (the public API, documented, is in ``adf``)."""
 
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -44,8 +44,8 @@ def skeleton(
     faces: npt.NDArray[Any],
     t: float,
     kappa: float,
-    levels: Optional[int],
-    t_min: Optional[float],
+    levels: int | None,
+    t_min: float | None,
     options: dict[str, Any],
 ) -> tuple[str, npt.NDArray[np.int64], npt.NDArray[np.int64], str]: ...
 def evaluate(labels_ours: npt.NDArray[np.int64], labels_truth: npt.NDArray[np.int64]) -> str: ...
@@ -53,15 +53,15 @@ def render_image(
     vertices: npt.NDArray[Any],
     faces: npt.NDArray[Any],
     kind: str,
-    values: Optional[npt.NDArray[np.float64]],
-    segment_labels: Optional[npt.NDArray[np.int64]],
+    values: npt.NDArray[np.float64] | None,
+    segment_labels: npt.NDArray[np.int64] | None,
     t: float,
-    skeleton_json: Optional[str],
+    skeleton_json: str | None,
     width: int,
     height: int,
     view: str,
     isolines: int,
     grid: bool,
-    path: Optional[str],
+    path: str | None,
     options: dict[str, Any],
 ) -> npt.NDArray[np.uint8]: ...

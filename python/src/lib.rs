@@ -222,16 +222,28 @@ fn columns_array(
     n: usize,
 ) -> PyResult<Bound<'_, PyArray2<f64>>> {
     let k = cols.len();
-    let flat: Vec<f64> = cols.into_iter().flatten().collect();
+    flat_array(py, cols.into_iter().flatten().collect(), k, n)
+}
+
+/// (k, N) row-major over a buffer that is moved, not copied, into numpy.
+fn flat_array(
+    py: Python<'_>,
+    flat: Vec<f64>,
+    k: usize,
+    n: usize,
+) -> PyResult<Bound<'_, PyArray2<f64>>> {
     let a =
         Array2::from_shape_vec((k, n), flat).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     Ok(a.into_pyarray(py))
 }
 
-fn pairs_columns(pairs: &adf::eigen::Eigenpairs) -> Vec<Vec<f64>> {
-    (0..pairs.len())
-        .map(|j| pairs.vectors.col(j).iter().copied().collect())
-        .collect()
+/// The eigenvectors pair after pair in one buffer.
+fn pairs_flat(pairs: &adf::eigen::Eigenpairs) -> Vec<f64> {
+    let mut out = Vec::with_capacity(pairs.vectors.nrows() * pairs.len());
+    for j in 0..pairs.len() {
+        out.extend(pairs.vectors.col(j).iter().copied());
+    }
+    out
 }
 
 #[pyfunction]
@@ -310,21 +322,18 @@ fn eigen<'py>(
 ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>, String)> {
     let m = mesh(vertices, faces)?;
     let s = settings(options)?;
-    let (values, cols, n, summary) = run_released(py, |progress| {
+    let (values, flat, n, summary) = run_released(py, |progress| {
         let start = std::time::Instant::now();
         let p = pipeline::prepare(&m, &s)?;
         let r = pipeline::eigen(&p, k, &s, progress)?;
         let summary = r.summary(start.elapsed().as_secs_f64());
-        Ok((
-            r.pairs.values.clone(),
-            r.vectors_in_input_numbering(),
-            p.input_vertices,
-            summary,
-        ))
+        let flat = r.vectors_flat_in_input_numbering();
+        Ok((r.pairs.values.clone(), flat, p.input_vertices, summary))
     })?;
+    let k = values.len();
     Ok((
         values.into_pyarray(py),
-        columns_array(py, cols, n)?,
+        flat_array(py, flat, k, n)?,
         summary.to_string(),
     ))
 }
@@ -382,7 +391,7 @@ fn eigsh<'py>(
     let l = csr_from(n, l_indptr, l_indices, l_data, "L")?;
     let m = csr_from(n, m_indptr, m_indices, m_data, "M")?;
     let s = settings(options)?;
-    let (values, cols, summary) = run_released(py, |progress| {
+    let (values, flat, summary) = run_released(py, |progress| {
         let start = std::time::Instant::now();
         let (op, pairs) = pipeline::eigsh(l, m, k, &s, progress)?;
         let summary = serde_json::json!({
@@ -396,11 +405,12 @@ fn eigsh<'py>(
             "seconds": { "total": start.elapsed().as_secs_f64() },
             "solver": pairs.stats,
         });
-        Ok((pairs.values.clone(), pairs_columns(&pairs), summary))
+        Ok((pairs.values.clone(), pairs_flat(&pairs), summary))
     })?;
+    let k = values.len();
     Ok((
         values.into_pyarray(py),
-        columns_array(py, cols, n)?,
+        flat_array(py, flat, k, n)?,
         summary.to_string(),
     ))
 }

@@ -8,9 +8,9 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import ROOT, cli, shared
 
 import adf
+from conftest import ROOT, cli, shared
 
 
 def run_cli(*args: str) -> dict:
@@ -66,8 +66,12 @@ def test_adf_on_the_sphere_follows_the_addition_theorem(sphere6):
     for t in (2.0, 0.5):
         values, details = adf.adf(V, F, t, return_details=True)
         ls = np.arange(1, 40)
-        expected = np.sum((2 * ls + 1) / (4 * np.pi) * np.exp(-t * ls * (ls + 1) / 2)
-                          * (np.exp(-t * ls * (ls + 1) / 2) >= 0.01))
+        expected = np.sum(
+            (2 * ls + 1)
+            / (4 * np.pi)
+            * np.exp(-t * ls * (ls + 1) / 2)
+            * (np.exp(-t * ls * (ls + 1) / 2) >= 0.01)
+        )
         assert np.max(np.abs(values / expected - 1)) < 2e-3, t
         assert details["fields"][0]["t"] == t
     both = adf.adf(V, F, [2.0, 0.5])

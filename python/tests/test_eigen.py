@@ -72,8 +72,10 @@ def test_sphere_clusters_and_laplacian_conventions(sphere3):
     w, _ = adf.eigen(V, F, 36)
     sizes = [len(g) for g in clusters(w, rtol=0.05)]
     assert sizes == [1, 3, 5, 7, 9, 11]  # multiplicities 2l+1, l = 0..5
-    l = np.repeat(np.arange(6), [1, 3, 5, 7, 9, 11])
-    np.testing.assert_allclose(w[1:], (l * (l + 1))[1:], rtol=0.05)  # O(h²) at 642 vertices
+    degree = np.repeat(np.arange(6), [1, 3, 5, 7, 9, 11])
+    np.testing.assert_allclose(
+        w[1:], (degree * (degree + 1))[1:], rtol=0.05
+    )  # O(h²) at 642 vertices
 
 
 def test_laplacian_matches_robust_laplacian_without_flips(sphere3):

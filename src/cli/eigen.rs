@@ -44,8 +44,8 @@ pub fn run(
         output::write_npy(&evals, &[k], |i| pairs.values[i])?;
         // Rows in the input's vertex numbering; NaN rows for vertices that were dropped.
         let n = p.input_vertices;
-        let cols = r.vectors_in_input_numbering();
-        output::write_npy(&evecs, &[n, k], |i| cols[i % k][i / k])?;
+        let flat = r.vectors_flat_in_input_numbering();
+        output::write_npy(&evecs, &[n, k], |i| flat[(i % k) * n + i / k])?;
     }
     let total = start.elapsed().as_secs_f64();
     let [operator_seconds, solve_seconds] = r.seconds;
