@@ -1,10 +1,12 @@
 //! `cargo bench --bench eigen [-- [--no-scipy] [--threads-1] [FILTER…]]`
 //!
-//! Times `adf eigen` (the CPU backend) on a 163,842-vertex icosphere (k = 100, 300) and the
-//! 435k-vertex dragon (k = 100), each in its own process so peak memory is per case, and —
-//! when scipy is installed — the paper's method (ARPACK shift-invert, scipy `eigsh`,
-//! `sigma=-1e-8`, one thread) on the same discretisation, side by side, with ratios and the
-//! largest eigenvalue disagreement. Prints one table and the machine it ran on.
+//! Times `adf eigen` (the CPU backend) on a 163,842-vertex icosphere (k = 100, 300, 1000 —
+//! the last sliced, and once more in one band as the comparison) and the 435k-vertex dragon
+//! (k = 100), each in its own process so peak memory is per case, and — when scipy is
+//! installed (`ADF_PYTHON`, else `.venv/bin/python`, else `python3`) — the paper's method
+//! (ARPACK shift-invert, scipy `eigsh`, `sigma=-1e-8`, one thread) on the same
+//! discretisation, side by side, with ratios and the largest eigenvalue disagreement (not
+//! at k = 1000: ARPACK takes hours there). Prints one table and the machine it ran on.
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -17,6 +19,10 @@ struct Case {
     name: &'static str,
     mesh: PathBuf,
     k: usize,
+    /// Extra `adf eigen` arguments (e.g. `--slicing off`).
+    extra: &'static [&'static str],
+    /// Run the scipy anchor too.
+    anchor: bool,
 }
 
 fn run_adf(case: &Case, threads: usize) -> Option<Value> {
@@ -29,7 +35,8 @@ fn run_adf(case: &Case, threads: usize) -> Option<Value> {
         "--json",
         "--quiet",
     ])
-    .args(["--threads", &threads.to_string()]);
+    .args(["--threads", &threads.to_string()])
+    .args(case.extra);
     json_output(cmd, case, "adf")
 }
 
@@ -49,7 +56,7 @@ fn json_output(mut cmd: Command, case: &Case, what: &str) -> Option<Value> {
 
 fn run_scipy(case: &Case) -> Option<Value> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/scipy_anchor.py");
-    let mut cmd = Command::new("python3");
+    let mut cmd = Command::new(python());
     cmd.arg(script)
         .arg(&case.mesh)
         .arg(case.k.to_string())
@@ -59,8 +66,21 @@ fn run_scipy(case: &Case) -> Option<Value> {
     json_output(cmd, case, "scipy")
 }
 
+/// The Python with scipy: `ADF_PYTHON`, else the README's `.venv`, else `python3`.
+fn python() -> PathBuf {
+    if let Some(p) = std::env::var_os("ADF_PYTHON") {
+        return p.into();
+    }
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    if venv.exists() {
+        venv
+    } else {
+        "python3".into()
+    }
+}
+
 fn scipy_available() -> bool {
-    Command::new("python3")
+    Command::new(python())
         .args(["-c", "import scipy, numpy"])
         .output()
         .map(|o| o.status.success())
@@ -88,22 +108,19 @@ fn main() {
     }
     let dragon =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/large/dragon_435k.obj");
+    let case = |name, mesh: &PathBuf, k, extra, anchor| Case {
+        name,
+        mesh: mesh.clone(),
+        k,
+        extra,
+        anchor,
+    };
     let cases = [
-        Case {
-            name: "sphere163k",
-            mesh: sphere.clone(),
-            k: 100,
-        },
-        Case {
-            name: "sphere163k",
-            mesh: sphere,
-            k: 300,
-        },
-        Case {
-            name: "dragon435k",
-            mesh: dragon,
-            k: 100,
-        },
+        case("sphere163k", &sphere, 100, &[], true),
+        case("sphere163k", &sphere, 300, &[], true),
+        case("sphere163k", &sphere, 1000, &[], false),
+        case("sphere163k", &sphere, 1000, &["--slicing", "off"], false),
+        case("dragon435k", &dragon, 100, &[], true),
     ];
     let scipy = !no_scipy && scipy_available();
     println!("machine: {}", machine());
@@ -135,6 +152,7 @@ fn main() {
         "mem x",
         "max dλ/λ"
     );
+    let mut totals: Vec<(&str, usize, f64)> = Vec::new();
     for case in &cases {
         if !filters.is_empty() && !filters.iter().any(|f| case.name.contains(f.as_str())) {
             continue;
@@ -162,7 +180,9 @@ fn main() {
             gib(&ours["peak_rss_bytes"]),
             ours["max_relative_residual"].as_f64().unwrap()
         );
-        if let Some(anchor) = scipy.then(|| run_scipy(case)).flatten() {
+        if case.anchor
+            && let Some(anchor) = scipy.then(|| run_scipy(case)).flatten()
+        {
             let st = anchor["seconds_total"].as_f64().unwrap();
             let ev_a: Vec<f64> = anchor["eigenvalues"]
                 .as_array()
@@ -194,8 +214,29 @@ fn main() {
         } else {
             line += "        -        -         - |       -       -         -";
         }
+        if !case.extra.is_empty() {
+            line += &format!(" ({})", case.extra.join(" "));
+        }
         println!("{line}");
         let s = &ours["solver"];
+        if let Some(slices) = s["slices"].as_array() {
+            let summary: Vec<String> = slices
+                .iter()
+                .map(|x| {
+                    format!(
+                        "{}:{:.1}s",
+                        x["pairs"],
+                        x["seconds"].as_f64().unwrap_or(0.0)
+                    )
+                })
+                .collect();
+            println!(
+                "{:<17} | {} slices (pairs:seconds) {}",
+                "",
+                slices.len(),
+                summary.join(" ")
+            );
+        }
         println!(
             "{:<17} | factor {:.2} s, apply {:.2} s, orthogonalise {:.2} s, Rayleigh-Ritz {:.2} s, residuals {:.2} s; {} operator applications, {} restarts, basis {}",
             "",
@@ -207,6 +248,21 @@ fn main() {
             s["operator_applications"],
             s["iterations"],
             s["basis_size"]
+        );
+        if case.extra.is_empty() {
+            totals.push((case.name, case.k, total));
+        }
+    }
+    let find = |k| {
+        totals
+            .iter()
+            .find(|t| t.0 == "sphere163k" && t.1 == k)
+            .map(|t| t.2)
+    };
+    if let (Some(t100), Some(t1000)) = (find(100), find(1000)) {
+        println!(
+            "sphere163k: time(k = 1000) / time(k = 100) = {:.1}",
+            t1000 / t100
         );
     }
 }

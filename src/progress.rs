@@ -34,6 +34,15 @@ impl Progress {
         self
     }
 
+    /// A sink that draws nothing but shares this one's cancellation flag (for work running
+    /// beside the stage this one shows).
+    pub fn silent(&self) -> Self {
+        Progress {
+            bar: ProgressBar::hidden(),
+            cancel: self.cancel.clone(),
+        }
+    }
+
     /// `Err(Error::Interrupted)` once cancellation was asked for; long loops call this
     /// between steps (an atomic load: cheap enough for every block).
     pub fn check(&self) -> Result<()> {

@@ -1,5 +1,6 @@
 //! Options shared by several commands, and their translation into the library's settings.
 
+use adf::eigen::slicing::Slicing;
 use adf::eigen::{Backend, EigenOptions};
 use adf::error::{Error, Result};
 use adf::mesh::{Components, TriMesh};
@@ -74,6 +75,19 @@ pub struct SolverArgs {
     /// Split non-manifold vertices and edges so the mesh becomes a manifold.
     #[arg(long)]
     pub repair: bool,
+    /// Spectrum slicing (cpu backend): automatic for many pairs, off, or whenever possible.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub slicing: SlicingArg,
+    /// Target pairs per slice (0: the default).
+    #[arg(long, default_value_t = 0)]
+    pub slice_pairs: usize,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum SlicingArg {
+    Auto,
+    Off,
+    On,
 }
 
 impl SolverArgs {
@@ -95,6 +109,12 @@ impl SolverArgs {
                 seed: self.seed,
                 threads: self.threads,
                 adapter: self.adapter.clone(),
+                slicing: match self.slicing {
+                    SlicingArg::Auto => Slicing::Auto,
+                    SlicingArg::Off => Slicing::Off,
+                    SlicingArg::On => Slicing::On,
+                },
+                slice_pairs: self.slice_pairs,
                 ..Default::default()
             },
             components: match self.components {

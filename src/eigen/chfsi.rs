@@ -656,6 +656,7 @@ impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
             residual_seconds: t.residual,
             factor_nnz: 0,
             polished: false,
+            slices: Vec::new(),
             iterative: Some(super::IterativeStats {
                 adapter: self.dev.adapter(),
                 upload_seconds: self.setup_seconds,

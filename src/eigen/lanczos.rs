@@ -28,7 +28,7 @@ pub struct ShiftInvertLanczos<'a> {
     op: &'a LaplaceBeltrami,
     options: EigenOptions,
     sigma: f64,
-    factor: Option<(SymbolicCholesky<usize>, Vec<f64>)>,
+    factor: Option<ShiftedFactor>,
     factor_seconds: f64,
 }
 
@@ -41,27 +41,19 @@ fn use_dense(n: usize, basis: usize) -> bool {
     n <= DENSE_MAX_VERTICES || 2 * basis > n
 }
 
-impl<'a> ShiftInvertLanczos<'a> {
-    /// Factorises `L + σM` with σ = [`LaplaceBeltrami::natural_shift`].
-    pub fn new(
-        op: &'a LaplaceBeltrami,
-        options: EigenOptions,
-        progress: &Progress,
-    ) -> Result<Self> {
-        let sigma = op.natural_shift();
+/// A sparse factorisation of `K = L + σM`: Cholesky (`LLᵀ`) when K is positive definite
+/// (σ > 0), `LDLᵀ` without pivoting when it may be indefinite (σ < 0, the shifts of spectrum
+/// slices), whose pivots give K's inertia.
+pub(crate) struct ShiftedFactor {
+    symbolic: SymbolicCholesky<usize>,
+    values: Vec<f64>,
+    indefinite: bool,
+}
+
+impl ShiftedFactor {
+    /// Factorises `L + σM` (`LDLᵀ` for σ < 0), with `par` for the numeric factorisation.
+    pub(crate) fn new(op: &LaplaceBeltrami, sigma: f64, par: Par) -> Result<Self> {
         let n = op.n();
-        let mut this = ShiftInvertLanczos {
-            op,
-            options,
-            sigma,
-            factor: None,
-            factor_seconds: 0.0,
-        };
-        if n <= DENSE_MAX_VERTICES {
-            return Ok(this);
-        }
-        progress.stage("factorise", 1);
-        let t0 = Instant::now();
         let l = &op.stiffness;
         let mut triplets = Vec::with_capacity(l.nnz() / 2 + n);
         for i in 0..n {
@@ -93,25 +85,161 @@ impl<'a> ShiftInvertLanczos<'a> {
         )
         .map_err(|e| numerical(format!("{e:?}")))?;
         let mut values = vec![0.0; symbolic.len_val()];
-        let par = this.par();
-        let mut buffer = MemBuffer::try_new(
-            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
-        )
-        .map_err(|_| numerical("out of memory".into()))?;
-        symbolic
-            .factorize_numeric_llt::<f64>(
-                &mut values,
-                k.as_ref(),
-                Side::Lower,
-                Default::default(),
-                par,
-                MemStack::new(&mut buffer),
-                Default::default(),
+        let indefinite = sigma < 0.0;
+        if indefinite {
+            let mut buffer = MemBuffer::try_new(
+                symbolic.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
             )
-            .map_err(|e| numerical(format!("{e:?}")))?;
+            .map_err(|_| numerical("out of memory".into()))?;
+            symbolic
+                .factorize_numeric_ldlt::<f64>(
+                    &mut values,
+                    k.as_ref(),
+                    Side::Lower,
+                    Default::default(),
+                    par,
+                    MemStack::new(&mut buffer),
+                    Default::default(),
+                )
+                .map_err(|e| numerical(format!("LDLᵀ at σ = {sigma:e}: {e:?}")))?;
+        } else {
+            let mut buffer = MemBuffer::try_new(
+                symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+            )
+            .map_err(|_| numerical("out of memory".into()))?;
+            symbolic
+                .factorize_numeric_llt::<f64>(
+                    &mut values,
+                    k.as_ref(),
+                    Side::Lower,
+                    Default::default(),
+                    par,
+                    MemStack::new(&mut buffer),
+                    Default::default(),
+                )
+                .map_err(|e| numerical(format!("{e:?}")))?;
+        }
+        let f = ShiftedFactor {
+            symbolic,
+            values,
+            indefinite,
+        };
+        if indefinite && f.pivots().iter().any(|d| !d.is_finite() || *d == 0.0) {
+            return Err(Error::Numerical(format!(
+                "LDLᵀ of L + σM at σ = {sigma:e} has a zero pivot (σ is an eigenvalue)"
+            )));
+        }
+        Ok(f)
+    }
+
+    /// Non-zeros of the factor.
+    pub(crate) fn nnz(&self) -> usize {
+        self.values.len()
+    }
+
+    /// The pivots `D` of an `LDLᵀ` factorisation (empty for a Cholesky factor).
+    fn pivots(&self) -> Vec<f64> {
+        use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
+        if !self.indefinite {
+            return Vec::new();
+        }
+        let mut d = Vec::with_capacity(self.symbolic.nrows());
+        match self.symbolic.raw() {
+            SymbolicCholeskyRaw::Simplicial(s) => {
+                // Each column starts with its diagonal entry.
+                let col_ptr = s.col_ptr();
+                d.extend(col_ptr[..s.nrows()].iter().map(|&p| self.values[p]));
+            }
+            SymbolicCholeskyRaw::Supernodal(s) => {
+                let begin = s.supernode_begin();
+                let end = s.supernode_end();
+                let val_ptr = s.col_ptr_for_val();
+                for q in 0..s.n_supernodes() {
+                    let cols = end[q] - begin[q];
+                    let rows = cols + s.supernode(q).pattern().len();
+                    for j in 0..cols {
+                        d.push(self.values[val_ptr[q] + j * rows + j]);
+                    }
+                }
+            }
+        }
+        d
+    }
+
+    /// Eigenvalues of `L φ = λ M φ` below −σ: the negative pivots of `L + σM = LDLᵀ`
+    /// (Sylvester's law of inertia; M is positive definite). For a Cholesky factor, 0.
+    pub(crate) fn count_below(&self) -> usize {
+        self.pivots().iter().filter(|&&d| d < 0.0).count()
+    }
+
+    /// `x ← K⁻¹x`, columns split over `threads` (the factor is shared read-only).
+    fn solve_in_place(&self, out: MatMut<'_, f64>, threads: usize) {
+        use faer::sparse::linalg::cholesky::LdltRef;
+        let symbolic = &self.symbolic;
+        let solve =
+            |part: MatMut<'_, f64>| {
+                let mut buffer =
+                    MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(part.ncols(), Par::Seq));
+                let stack = MemStack::new(&mut buffer);
+                if self.indefinite {
+                    LdltRef::<'_, usize, f64>::new(symbolic, &self.values)
+                        .solve_in_place_with_conj(Conj::No, part, Par::Seq, stack);
+                } else {
+                    LltRef::<'_, usize, f64>::new(symbolic, &self.values).solve_in_place_with_conj(
+                        Conj::No,
+                        part,
+                        Par::Seq,
+                        stack,
+                    );
+                }
+            };
+        let threads = threads.min(out.ncols()).max(1);
+        if threads == 1 {
+            solve(out);
+            return;
+        }
+        let parts = super::split_columns(out, threads);
+        std::thread::scope(|scope| {
+            for (_, part) in parts {
+                scope.spawn(|| solve(part));
+            }
+        });
+    }
+}
+
+impl<'a> ShiftInvertLanczos<'a> {
+    /// Factorises `L + σM` with σ = [`LaplaceBeltrami::natural_shift`].
+    pub fn new(
+        op: &'a LaplaceBeltrami,
+        options: EigenOptions,
+        progress: &Progress,
+    ) -> Result<Self> {
+        Self::with_shift(op, options, op.natural_shift(), progress)
+    }
+
+    /// Factorises `L + σM` for any σ: σ > 0 gives the lowest pairs, σ = −c the pairs
+    /// nearest c (`solve` then returns the k eigenvalues nearest c, ascending).
+    pub(crate) fn with_shift(
+        op: &'a LaplaceBeltrami,
+        options: EigenOptions,
+        sigma: f64,
+        progress: &Progress,
+    ) -> Result<Self> {
+        let n = op.n();
+        let mut this = ShiftInvertLanczos {
+            op,
+            options,
+            sigma,
+            factor: None,
+            factor_seconds: 0.0,
+        };
+        if n <= DENSE_MAX_VERTICES && sigma > 0.0 {
+            return Ok(this);
+        }
+        progress.stage("factorise", 1);
+        let t0 = Instant::now();
+        this.factor = Some(ShiftedFactor::new(op, sigma, this.par())?);
         this.factor_seconds = t0.elapsed().as_secs_f64();
-        let factor = (symbolic, values);
-        this.factor = Some(factor);
         Ok(this)
     }
 
@@ -128,32 +256,33 @@ impl<'a> ShiftInvertLanczos<'a> {
     /// `x ← K⁻¹x`. faer's own parallel solve measured slower; independent column groups on
     /// separate threads share the read-only factor instead.
     fn solve_in_place(&self, out: MatMut<'_, f64>) {
-        let (symbolic, values) = self.factor.as_ref().unwrap();
-        let factor = LltRef::<'_, usize, f64>::new(symbolic, values);
-        let solve = |part: MatMut<'_, f64>| {
-            let mut buffer =
-                MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(part.ncols(), Par::Seq));
-            factor.solve_in_place_with_conj(Conj::No, part, Par::Seq, MemStack::new(&mut buffer));
-        };
-        let threads = self.solve_threads().min(out.ncols()).max(1);
-        if threads == 1 {
-            solve(out);
-            return;
-        }
-        let parts = super::split_columns(out, threads);
-        std::thread::scope(|scope| {
-            for (_, part) in parts {
-                scope.spawn(|| solve(part));
-            }
-        });
+        let factor = self.factor.as_ref().expect("iterative path has a factor");
+        factor.solve_in_place(out, self.solve_threads());
     }
 
     /// One step of inverse iteration with iterative refinement of the solves, then
     /// Rayleigh–Ritz, on the first k columns of `v`, in place: columns k..3k are its scratch
     /// (the basis holds at least 3k columns), so it costs no memory but ends the iteration.
     fn polish(&self, v: MatMut<'_, f64>, k: usize) -> (Vec<f64>, Vec<f64>) {
-        let (mut y, rest) = v.split_at_col_mut(k);
-        let (mut x, mut r) = rest.subcols_mut(0, 2 * k).split_at_col_mut(k);
+        let (y, rest) = v.split_at_col_mut(k);
+        if rest.ncols() >= 2 * k {
+            let (x, r) = rest.subcols_mut(0, 2 * k).split_at_col_mut(k);
+            self.polish_with(y, x, r)
+        } else {
+            // A slice's smaller basis: scratch of its own.
+            let mut scratch = Mat::<f64>::zeros(y.nrows(), 2 * k);
+            let (x, r) = scratch.as_mut().split_at_col_mut(k);
+            self.polish_with(y, x, r)
+        }
+    }
+
+    fn polish_with(
+        &self,
+        mut y: MatMut<'_, f64>,
+        mut x: MatMut<'_, f64>,
+        mut r: MatMut<'_, f64>,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let k = y.ncols();
         let sigma = self.sigma;
         let op = self.op;
         mass_apply(&op.mass, y.rb(), r.rb_mut());
@@ -254,15 +383,58 @@ pub(crate) fn sym_eig_desc(h: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
 impl EigenSolver for ShiftInvertLanczos<'_> {
     fn solve(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
         check_k(self.op, k)?;
+        if self.sigma > 0.0
+            && self.factor.is_some()
+            && super::slicing::wanted(self.op.n(), k, &self.options)
+        {
+            let (op, options) = (self.op, self.options.clone());
+            if let Some(pairs) = super::slicing::solve(self, op, k, &options, progress)? {
+                return Ok(pairs);
+            }
+            // An inconsistency (a count not met): one band, which needs no counts.
+        }
+        self.solve_band(k, progress)
+    }
+}
+
+impl ShiftInvertLanczos<'_> {
+    /// The shift σ of `L + σM`.
+    pub(crate) fn shift(&self) -> f64 {
+        self.sigma
+    }
+
+    /// [`Self::solve_band`] with its helper threads set to `threads` for this call.
+    pub(crate) fn solve_band_threads(
+        &mut self,
+        k: usize,
+        progress: &Progress,
+        threads: usize,
+    ) -> Result<Eigenpairs> {
+        let saved = self.options.threads;
+        self.options.threads = threads;
+        let r = self.solve_band(k, progress);
+        self.options.threads = saved;
+        r
+    }
+
+    /// The k eigenpairs nearest −σ (for σ > 0: the lowest k) in one Krylov basis.
+    pub(crate) fn solve_band(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
+        check_k(self.op, k)?;
         let n = self.op.n();
         let b = self.options.block_size.clamp(1, 256);
         let round_up = |x: usize| x.div_ceil(b) * b;
         // Basis of 3k (measured best against 2k and 4k on spheres: fewer restarts, and the
-        // extra orthogonalisation costs less than the solves it saves).
+        // extra orthogonalisation costs less than the solves it saves; slices, whose wanted
+        // pairs lie on both sides of the shift, converged far slower with 2k).
         let m = round_up((3 * k).max(k + 3 * b));
         let dense = self.factor.is_none() || use_dense(n, m + b);
         // Iterative: the Krylov basis and its blocks.
         super::check_solve_memory(n, k, dense, m + 3 * b)?;
+        if dense && self.sigma < 0.0 {
+            return Err(Error::Numerical(format!(
+                "a shifted solve of {k} pairs is too large for a mesh of {n} vertices"
+            )));
+        }
         if dense {
             let mut pairs = dense::solve(self.op, k)?;
             pairs.stats.shift = self.sigma;
@@ -277,7 +449,7 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
             shift: self.sigma,
             basis_size: m,
             factor_seconds: self.factor_seconds,
-            factor_nnz: self.factor.as_ref().map_or(0, |(_, values)| values.len()),
+            factor_nnz: self.factor.as_ref().map_or(0, ShiftedFactor::nnz),
             ..Default::default()
         };
         let mut rng = SplitMix64(self.options.seed);
@@ -439,6 +611,16 @@ struct Ritz {
 impl Ritz {
     fn new(h: MatRef<'_, f64>, m: usize, b: usize, k: usize, tol: f64) -> Self {
         let (theta, s) = sym_eig_desc(h.submatrix(0, 0, m, m));
+        // Largest |θ| first: the eigenvalues nearest the shift (all θ > 0 for a positive
+        // definite L + σM, where this is the descending order already).
+        let (theta, s) = if theta.last().is_some_and(|&t| t < 0.0) {
+            let mut order: Vec<usize> = (0..m).collect();
+            order.sort_by(|&a, &b| theta[b].abs().total_cmp(&theta[a].abs()));
+            let s = Mat::from_fn(m, m, |i, j| s[(i, order[j])]);
+            (order.iter().map(|&j| theta[j]).collect::<Vec<_>>(), s)
+        } else {
+            (theta, s)
+        };
         let r_last = h.submatrix(m, m - b, b, b).to_owned();
         let s_last = s.as_ref().submatrix(m - b, 0, b, m).to_owned();
         let coupling = &r_last * &s_last;

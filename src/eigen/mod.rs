@@ -33,6 +33,7 @@ mod chfsi;
 mod dense;
 mod lanczos;
 mod ortho;
+pub mod slicing;
 
 pub use block::AdapterInfo;
 pub use chfsi::{FilteredSubspace, ITERATIVE_TOLERANCE_FLOOR, spectral_upper_bound};
@@ -86,6 +87,12 @@ pub struct EigenOptions {
     /// GPU adapter to use: the first whose name contains this (else `ADF_ADAPTER`, else the
     /// default high-performance adapter).
     pub adapter: Option<String>,
+    /// Spectrum slicing on the CPU backend (see [`slicing`]).
+    pub slicing: slicing::Slicing,
+    /// Target pairs per slice (0: [`slicing::DEFAULT_SLICE_PAIRS`]).
+    pub slice_pairs: usize,
+    /// Slice boundaries above the first band, instead of Weyl's law (for tests).
+    pub slice_boundaries: Vec<f64>,
 }
 
 impl Default for EigenOptions {
@@ -97,6 +104,9 @@ impl Default for EigenOptions {
             max_restarts: 200,
             threads: 0,
             adapter: None,
+            slicing: slicing::Slicing::Auto,
+            slice_pairs: 0,
+            slice_boundaries: Vec::new(),
         }
     }
 }
@@ -130,6 +140,9 @@ pub struct SolveStats {
     pub factor_nnz: usize,
     /// Whether a final refined inverse-iteration step was needed to meet the tolerance.
     pub polished: bool,
+    /// The slices of a sliced solve (empty for one band).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub slices: Vec<slicing::SliceStats>,
     /// Details of the iterative (gpu / cpu-iterative) backends.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub iterative: Option<IterativeStats>,

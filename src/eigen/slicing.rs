@@ -1,0 +1,533 @@
+//! Spectrum slicing: many eigenpairs in bands, each with its own shift and a small basis.
+//!
+//! One Krylov basis of 3k vectors costs O(N·k²) to orthogonalise and O(k³) per Rayleigh–Ritz
+//! step; past a few hundred pairs that is most of a solve (k = 1000 on 163k vertices: 69%).
+//! Slicing splits `[0, λ_k]` into intervals and solves each by shift-invert block Lanczos
+//! around its own midpoint `c` (the factor of the indefinite `L − cM` is a sparse `LDLᵀ`), so
+//! each basis holds about 3× the pairs of one slice, as in Vallet & Lévy's band-by-band
+//! manifold harmonics and SLEPc's Krylov–Schur slicing.
+//!
+//! Completeness is proven, not hoped for: the number of eigenvalues below every interval
+//! boundary β is the number of negative pivots of `L − βM = LDLᵀ` (Sylvester's law of
+//! inertia), so every slice knows how many pairs it owns, and the pairs it returns are
+//! checked against that count. A boundary that falls inside a cluster of (near-)equal
+//! eigenvalues is moved into the nearest gap that both neighbouring slices have resolved and
+//! recounted, so clusters stay whole. Pairs near a boundary come from two different Krylov
+//! bases; they are M-orthonormalised together and re-solved by Rayleigh–Ritz, which makes
+//! them orthogonal to rounding. Any inconsistency (a count not met) falls back to the single
+//! band.
+//!
+//! The first band is the ordinary solve of the lowest pairs (positive definite shift). Its
+//! eigenvalues calibrate Weyl's law (`count(λ) ∝ λ` on a surface) to place the remaining
+//! boundaries at about [`EigenOptions::slice_pairs`] pairs apart. Slices are independent and
+//! run side by side on threads, as many at a time as memory allows (their bases are the
+//! working set); on separate machines each slice is one job given its interval.
+
+use super::lanczos::{ShiftInvertLanczos, ShiftedFactor};
+use super::{EigenOptions, Eigenpairs, relative_residuals};
+use crate::error::{Error, Result};
+use crate::operator::LaplaceBeltrami;
+use crate::progress::Progress;
+use faer::Mat;
+use faer::prelude::*;
+use serde::Serialize;
+use std::time::Instant;
+
+/// When to slice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Slicing {
+    /// Slice when k is large enough for it to pay (see [`wanted`]).
+    #[default]
+    Auto,
+    /// Always one band.
+    Off,
+    /// Slice whenever the mesh is large enough to hold two slices.
+    On,
+}
+
+/// One slice of a sliced solve, for the JSON output.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct SliceStats {
+    /// The centre c of the slice's shift-invert solve, `(L − cM)⁻¹M` (the first slice's is
+    /// −σ: it is solved with the positive definite `L + σM`).
+    pub shift: f64,
+    /// The eigenvalues this slice owns: `(lo, hi]`.
+    pub interval: [f64; 2],
+    /// Eigenvalues below `lo` and below `hi`, from the inertia of `L − βM`.
+    pub count_below: [usize; 2],
+    /// Pairs returned by this slice (= the counts' difference).
+    pub pairs: usize,
+    /// Pairs its Lanczos run was asked for (the slice's pairs plus a guard).
+    pub requested: usize,
+    /// Operator applications.
+    pub operator_applications: usize,
+    /// Columns of its Krylov basis.
+    pub basis_size: usize,
+    /// Seconds: factorisation and solve.
+    pub seconds: f64,
+}
+
+/// Pairs per slice when none is given: a basis of 3× this stays cheap to orthogonalise.
+pub const DEFAULT_SLICE_PAIRS: usize = 100;
+
+/// Whether a request of `k` pairs on `n` vertices is sliced.
+pub(crate) fn wanted(n: usize, k: usize, options: &EigenOptions) -> bool {
+    let s = slice_pairs(options);
+    let big_enough = n >= 8 * 3 * (s + guard(s)) && k + guard(s) < n / 4;
+    match options.slicing {
+        Slicing::Off => false,
+        Slicing::On => big_enough && k > s,
+        // Below ~5 slices the extra factorisations, guards and interior convergence cost
+        // more than the smaller bases save (measured: k = 300 on 163k vertices 43 s sliced
+        // against 24 s in one band; k = 500 on 41k, 12.3 s against 14.3 s).
+        Slicing::Auto => big_enough && k >= 5 * s,
+    }
+}
+
+fn slice_pairs(options: &EigenOptions) -> usize {
+    if options.slice_pairs == 0 {
+        DEFAULT_SLICE_PAIRS
+    } else {
+        options.slice_pairs.max(8)
+    }
+}
+
+/// Extra pairs each Lanczos run is asked for beyond its slice: they converge with the rest
+/// and show the spectrum just outside the interval (where a boundary may have to move).
+fn guard(pairs: usize) -> usize {
+    (pairs / 4).max(12)
+}
+
+/// Eigenvalues below β (inertia of `L − βM`).
+fn count_below(op: &LaplaceBeltrami, beta: f64, options: &EigenOptions) -> Result<usize> {
+    // A boundary exactly on an eigenvalue gives a zero pivot: nudge it.
+    let mut b = beta;
+    for _ in 0..4 {
+        match ShiftedFactor::new(op, -b, super::parallelism(options.threads)) {
+            Ok(f) => return Ok(f.count_below()),
+            Err(_) => b *= 1.0 + 1e-9,
+        }
+    }
+    Err(Error::Numerical(format!(
+        "cannot factorise L − βM at β = {beta:e}"
+    )))
+}
+
+/// What a slice's run found: all its values, and whether its pairs matched its count (and
+/// were written into the result).
+struct Solved {
+    values: Vec<f64>,
+    /// Its pairs matched its count and are in the result.
+    placed: bool,
+    stats: super::SolveStats,
+    seconds: f64,
+}
+
+/// The lowest k pairs by slicing; `band` is the single-band solver at the natural positive
+/// shift (its factor serves the first slice). `Ok(None)`: slicing met an inconsistency (a
+/// count not matched); the caller solves in one band instead.
+pub(crate) fn solve(
+    band: &mut ShiftInvertLanczos<'_>,
+    op: &LaplaceBeltrami,
+    k: usize,
+    options: &EigenOptions,
+    progress: &Progress,
+) -> Result<Option<Eigenpairs>> {
+    let s = slice_pairs(options);
+    let n = op.n();
+    // The result and one slice's basis, before any factorisation is made.
+    super::check_solve_memory(n, k, false, k + 3 * (s + guard(s)) + 64)?;
+    let cores = super::available_cores();
+    let total_threads = if options.threads == 0 {
+        cores
+    } else {
+        options.threads
+    };
+    // 1. Boundaries: Weyl's law, count(λ) ≈ Aλ/4π on a closed surface (or the given ones),
+    //    every `s` pairs up to k and a guard; exact counts from the inertia at each.
+    let g = guard(s);
+    let mut boundaries: Vec<f64> = if options.slice_boundaries.is_empty() {
+        let per_pair = 4.0 * std::f64::consts::PI / op.area;
+        let slices = (k + g).div_ceil(s).max(2);
+        (1..=slices).map(|j| per_pair * (j * s) as f64).collect()
+    } else {
+        let mut b: Vec<f64> = options
+            .slice_boundaries
+            .iter()
+            .copied()
+            .filter(|b| *b > 0.0)
+            .collect();
+        b.sort_by(f64::total_cmp);
+        b
+    };
+    let mut counts = par_counts(op, &boundaries, total_threads, options, progress)?;
+    for _ in 0..40 {
+        let (b, c) = (*boundaries.last().unwrap(), *counts.last().unwrap());
+        if c >= k {
+            break;
+        }
+        let density = (c.max(1) as f64) / b;
+        let next = b + (s as f64 / density).max(0.05 * b);
+        boundaries.push(next);
+        counts.push(count_below(op, next, options)?);
+    }
+    let Some(last) = counts.iter().position(|&c| c >= k) else {
+        return Ok(None);
+    };
+    boundaries.truncate(last + 1);
+    counts.truncate(last + 1);
+    // The last slice need only reach k: move its upper boundary down by Weyl's law to about
+    // k plus a few, when that saves more than a few pairs.
+    if last > 0 && counts[last] > k + g / 2 {
+        let (b0, c0, b1, c1) = (
+            boundaries[last - 1],
+            counts[last - 1],
+            boundaries[last],
+            counts[last],
+        );
+        let target = (k + g / 4).max(c0 + 1);
+        let beta = b0 + (b1 - b0) * (target - c0) as f64 / (c1 - c0) as f64;
+        let c = count_below(op, beta, options)?;
+        if c >= k {
+            boundaries[last] = beta;
+            counts[last] = c;
+        }
+    }
+    // Slices with no eigenvalue are merged into the next.
+    let mut bounds = vec![f64::NEG_INFINITY];
+    let mut below = vec![0usize];
+    for (&b, &c) in boundaries.iter().zip(&counts) {
+        if c > *below.last().unwrap() {
+            bounds.push(b);
+            below.push(c);
+        }
+    }
+    let slices = bounds.len() - 1;
+
+    // 2. Solve the slices, as many at a time as memory allows; each writes the pairs it owns
+    //    straight into its columns of the result.
+    let biggest = (1..=slices)
+        .map(|j| below[j] - below[j - 1])
+        .max()
+        .unwrap_or(0);
+    let slice_bytes = 8.0 * n as f64 * (3.0 * (biggest + guard(biggest)) as f64 + 64.0);
+    let output_bytes = 8.0 * n as f64 * k as f64;
+    let budget = (0.5 * output_bytes).max(1e9);
+    let jobs = ((budget / slice_bytes) as usize)
+        .clamp(1, total_threads.max(1))
+        .min(slices);
+    let threads = (total_threads / jobs).max(1);
+    let mut vectors = Mat::<f64>::zeros(n, k);
+    let first_shift = band.shift();
+    let band = std::sync::Mutex::new(band);
+    let solved = {
+        let mut ranges: Vec<std::sync::Mutex<Option<faer::MatMut<'_, f64>>>> = Vec::new();
+        let mut rest = vectors.as_mut();
+        for j in 1..=slices {
+            let width = below[j].min(k) - below[j - 1].min(k);
+            let (mine, tail) = rest.split_at_col_mut(width);
+            ranges.push(std::sync::Mutex::new(Some(mine)));
+            rest = tail;
+        }
+        let work = |j: usize| -> Result<Solved> {
+            let (lo, hi, count) = (bounds[j - 1], bounds[j], below[j] - below[j - 1]);
+            let first = if j == 1 { Some(&band) } else { None };
+            let mut range = ranges[j - 1]
+                .lock()
+                .unwrap()
+                .take()
+                .expect("one job per slice");
+            solve_interval(
+                op, lo, hi, count, first, &mut range, threads, options, progress,
+            )
+        };
+        match run_jobs(slices, jobs, threads, progress, work) {
+            Ok(solved) => solved,
+            Err(e @ (Error::Interrupted | Error::OutOfMemory(_))) => return Err(e),
+            // A slice that cannot be solved: one band instead.
+            Err(_) => return Ok(None),
+        }
+    };
+
+    // 3. A slice whose pairs did not match its count has a boundary inside a cluster (its
+    //    computed eigenvalues fall on the wrong side of it by rounding): it is solved again
+    //    merged with its neighbour(s) across that boundary, so the cluster is inside one
+    //    interval. Rare (a boundary within ~1e-7 of an eigenvalue), and then costs a solve.
+    let mut solved = solved;
+    let mut keep: Vec<bool> = vec![true; bounds.len()]; // boundary j survives
+    let near = |x: &Solved, b: f64| x.values.iter().any(|&v| (v - b).abs() <= 1e-6 * b.abs());
+    for j in 1..slices {
+        // An eigenvalue this close to a boundary may be a cluster split across it, even when
+        // the counts happen to match: two bases of one eigenspace.
+        if near(&solved[j - 1], bounds[j]) || near(&solved[j], bounds[j]) {
+            keep[j] = false;
+        }
+    }
+    for j in 1..=slices {
+        let unresolved =
+            !solved[j - 1].placed && (j == 1 || keep[j - 1]) && (j == slices || keep[j]);
+        if unresolved {
+            // A count not met with no eigenvalue near either boundary: a missed pair.
+            return Ok(None);
+        }
+    }
+    if keep.iter().any(|&x| !x) {
+        let merged_bounds: Vec<usize> = (0..bounds.len()).filter(|&j| keep[j]).collect();
+        // Output columns of each merged interval = the union of its slices' columns.
+        let mut rest = vectors.as_mut();
+        let mut col = 0usize;
+        for w in merged_bounds.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let (start, end) = (below[a].min(k), below[b].min(k));
+            let (_, tail) = rest.split_at_col_mut(start - col);
+            let (mine, tail) = tail.split_at_col_mut(end - start);
+            rest = tail;
+            col = end;
+            if b == a + 1 {
+                continue; // an untouched slice
+            }
+            let mut mine = mine;
+            let again = solve_interval(
+                op,
+                bounds[a],
+                bounds[b],
+                below[b] - below[a],
+                if a == 0 { Some(&band) } else { None },
+                &mut mine,
+                total_threads,
+                options,
+                progress,
+            )?;
+            if !again.placed {
+                return Ok(None);
+            }
+            solved[a] = again;
+            for x in &mut solved[a + 1..b] {
+                x.placed = true;
+                x.values.clear();
+            }
+        }
+        let old = (bounds.clone(), below.clone());
+        bounds = merged_bounds.iter().map(|&j| old.0[j]).collect();
+        below = merged_bounds.iter().map(|&j| old.1[j]).collect();
+        let mut kept = Vec::new();
+        for (j, x) in solved.into_iter().enumerate() {
+            if keep[j] || j == 0 {
+                kept.push(x);
+            }
+        }
+        solved = kept;
+    }
+    let slices = bounds.len() - 1;
+    let old_bounds = bounds.clone();
+
+    // 4. Pairs near each boundary come from two Krylov bases: a joint Rayleigh–Ritz makes
+    //    them M-orthonormal to rounding.
+    for &b in &below[1..slices] {
+        if b == 0 || b >= k {
+            continue;
+        }
+        let w = g.min(b).min(k - b);
+        joint_rayleigh_ritz(op, &mut vectors, b - w, b + w)?;
+    }
+    let values = super::lanczos::rayleigh_quotients(op, vectors.as_ref());
+    let residuals = relative_residuals(op, &values, vectors.as_ref());
+    let worst = residuals.iter().cloned().fold(0.0, f64::max);
+    if worst > options.tolerance {
+        return Ok(None);
+    }
+    let (values, vectors, residuals) = super::lanczos::sorted_pairs(values, vectors, residuals);
+
+    // 5. Report.
+    let mut stats = solved[0].stats.clone();
+    stats.method = "spectrum slicing: shift-invert block Lanczos per slice, inertia counts".into();
+    for part in &solved[1..] {
+        let x = &part.stats;
+        stats.factor_seconds += x.factor_seconds;
+        stats.apply_seconds += x.apply_seconds;
+        stats.orthogonalise_seconds += x.orthogonalise_seconds;
+        stats.rayleigh_ritz_seconds += x.rayleigh_ritz_seconds;
+        stats.residual_seconds += x.residual_seconds;
+        stats.factor_nnz = stats.factor_nnz.max(x.factor_nnz);
+        stats.polished |= x.polished;
+    }
+    stats.slices = solved
+        .iter()
+        .enumerate()
+        .map(|(j, part)| SliceStats {
+            shift: if j == 0 {
+                -first_shift
+            } else {
+                0.5 * (old_bounds[j] + old_bounds[j + 1])
+            },
+            interval: [bounds[j], bounds[j + 1]],
+            count_below: [below[j], below[j + 1]],
+            pairs: below[j + 1].min(k) - below[j].min(k),
+            requested: part.values.len(),
+            operator_applications: part.stats.operator_applications,
+            basis_size: part.stats.basis_size,
+            seconds: part.seconds,
+        })
+        .collect();
+    stats.operator_applications = stats.slices.iter().map(|x| x.operator_applications).sum();
+    stats.basis_size = stats.slices.iter().map(|x| x.basis_size).max().unwrap_or(0);
+    stats.iterations = solved.iter().map(|p| p.stats.iterations).sum();
+    Ok(Some(Eigenpairs {
+        values,
+        vectors,
+        residuals,
+        stats,
+    }))
+}
+
+/// Solves the interval `(lo, hi]` holding `count` eigenvalues (with `first`, the band solver
+/// at the positive shift, for the lowest interval) and writes its pairs into `out` when
+/// they match the count.
+#[allow(clippy::too_many_arguments)]
+fn solve_interval(
+    op: &LaplaceBeltrami,
+    lo: f64,
+    hi: f64,
+    count: usize,
+    first: Option<&std::sync::Mutex<&mut ShiftInvertLanczos<'_>>>,
+    out: &mut faer::MatMut<'_, f64>,
+    threads: usize,
+    options: &EigenOptions,
+    progress: &Progress,
+) -> Result<Solved> {
+    let t = Instant::now();
+    let silent = progress.silent();
+    let wanted = count + guard(count.max(8));
+    let pairs = match first {
+        Some(band) => band
+            .lock()
+            .unwrap()
+            .solve_band_threads(wanted, &silent, threads)?,
+        None => {
+            let opts = EigenOptions {
+                threads,
+                ..options.clone()
+            };
+            ShiftInvertLanczos::with_shift(op, opts, -0.5 * (lo + hi), &silent)?
+                .solve_band(wanted, &silent)?
+        }
+    };
+    let owned: Vec<usize> = (0..pairs.len())
+        .filter(|&i| pairs.values[i] > lo && pairs.values[i] <= hi)
+        .collect();
+    let placed = owned.len() == count;
+    if placed {
+        for (c, &i) in owned.iter().enumerate().take(out.ncols()) {
+            out.rb_mut().col_mut(c).copy_from(pairs.vectors.col(i));
+        }
+    }
+    Ok(Solved {
+        values: pairs.values,
+        placed,
+        stats: pairs.stats,
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// Counts below every boundary, factorisations spread over the threads.
+fn par_counts(
+    op: &LaplaceBeltrami,
+    boundaries: &[f64],
+    threads: usize,
+    options: &EigenOptions,
+    progress: &Progress,
+) -> Result<Vec<usize>> {
+    let jobs = threads.min(boundaries.len()).max(1);
+    let per = (threads / jobs).max(1);
+    let opts = EigenOptions {
+        threads: per,
+        ..options.clone()
+    };
+    run_jobs(boundaries.len(), jobs, per, progress, |j| {
+        count_below(op, boundaries[j - 1], &opts)
+    })
+}
+
+/// Runs `work(1..=count)` on `jobs` threads (each capped at `threads` helper threads),
+/// results in order; stops at the first error.
+fn run_jobs<T: Send>(
+    count: usize,
+    jobs: usize,
+    threads: usize,
+    progress: &Progress,
+    work: impl Fn(usize) -> Result<T> + Sync,
+) -> Result<Vec<T>> {
+    let next = std::sync::atomic::AtomicUsize::new(1);
+    let failed = std::sync::atomic::AtomicBool::new(false);
+    let results: Vec<std::sync::Mutex<Option<Result<T>>>> =
+        (0..count).map(|_| std::sync::Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.max(1) {
+            scope.spawn(|| {
+                super::with_threads(threads, || {
+                    loop {
+                        if failed.load(std::sync::atomic::Ordering::SeqCst) {
+                            break;
+                        }
+                        let j = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                        if j > count {
+                            break;
+                        }
+                        let r = progress.check().and_then(|_| work(j));
+                        if r.is_err() {
+                            failed.store(true, std::sync::atomic::Ordering::SeqCst);
+                        }
+                        *results[j - 1].lock().unwrap() = Some(r);
+                    }
+                })
+            });
+        }
+    });
+    let mut out = Vec::with_capacity(count);
+    let mut first_error = None;
+    for m in results {
+        match m.into_inner().unwrap() {
+            Some(Ok(v)) => out.push(v),
+            Some(Err(e)) => {
+                first_error.get_or_insert(e);
+            }
+            None => {
+                first_error.get_or_insert(Error::Interrupted);
+            }
+        }
+    }
+    match first_error {
+        // An interruption anywhere wins over the errors it caused.
+        Some(e) => Err(e),
+        None => Ok(out),
+    }
+}
+
+/// Columns `lo..hi` of `x` (pairs from two neighbouring slices) M-orthonormalised together
+/// and replaced by the Ritz vectors of L on their span.
+fn joint_rayleigh_ritz(op: &LaplaceBeltrami, x: &mut Mat<f64>, lo: usize, hi: usize) -> Result<()> {
+    let n = op.n();
+    let m = hi - lo;
+    let block = x.as_ref().subcols(lo, m).to_owned();
+    let mut mb = Mat::<f64>::zeros(n, m);
+    super::lanczos::mass_apply(&op.mass, block.as_ref(), mb.as_mut());
+    let g = block.transpose() * &mb;
+    let (s, u) = super::lanczos::sym_eig_desc(g.as_ref());
+    if s.last().is_none_or(|&v| !(v > 1e-8)) {
+        return Err(Error::Numerical(
+            "spectrum slicing: pairs of neighbouring slices are not independent".into(),
+        ));
+    }
+    // G = U S Uᵀ: B U S^{-1/2} is M-orthonormal.
+    let t = Mat::from_fn(m, m, |i, j| u[(i, j)] / s[j].sqrt());
+    let q = &block * &t;
+    let mut lq = Mat::<f64>::zeros(n, m);
+    super::stiffness_apply(op, q.as_ref(), lq.as_mut());
+    let a = q.transpose() * &lq;
+    let (_, w) = super::lanczos::sym_eig_desc(a.as_ref());
+    let w = Mat::from_fn(m, m, |i, j| w[(i, m - 1 - j)]);
+    let ritz = &q * &w;
+    x.as_mut().subcols_mut(lo, m).copy_from(&ritz);
+    Ok(())
+}

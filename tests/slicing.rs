@@ -1,0 +1,189 @@
+//! Spectrum slicing: complete clusters, the single band's answer, clusters on a boundary.
+
+use adf::eigen::slicing::Slicing;
+use adf::eigen::{self, Backend, EigenOptions, Eigenpairs};
+use adf::mesh;
+use adf::operator::{LaplaceBeltrami, MassKind};
+use adf::progress::Progress;
+use faer::Mat;
+
+fn solve(op: &LaplaceBeltrami, k: usize, options: EigenOptions) -> Eigenpairs {
+    eigen::solve(op, k, Backend::Cpu, &options, &Progress::hidden()).unwrap()
+}
+
+fn sliced(boundaries: Vec<f64>) -> EigenOptions {
+    EigenOptions {
+        slicing: Slicing::On,
+        slice_boundaries: boundaries,
+        ..Default::default()
+    }
+}
+
+fn single() -> EigenOptions {
+    EigenOptions {
+        slicing: Slicing::Off,
+        ..Default::default()
+    }
+}
+
+/// max |ΦᵀMΦ − I|.
+fn orthonormality_defect(op: &LaplaceBeltrami, pairs: &Eigenpairs) -> f64 {
+    let (n, k) = (pairs.vectors.nrows(), pairs.len());
+    let mut mx = Mat::<f64>::zeros(n, k);
+    for j in 0..k {
+        let x: Vec<f64> = pairs.vectors.col(j).iter().copied().collect();
+        let mut y = vec![0.0; n];
+        op.mass.apply(&x, &mut y);
+        for i in 0..n {
+            mx[(i, j)] = y[i];
+        }
+    }
+    let g = pairs.vectors.transpose() * &mx;
+    let mut worst: f64 = 0.0;
+    for a in 0..k {
+        for b in 0..k {
+            worst = worst.max((g[(a, b)] - if a == b { 1.0 } else { 0.0 }).abs());
+        }
+    }
+    worst
+}
+
+/// The slices' inertia counts chain up and account for every returned pair.
+fn assert_counts_consistent(pairs: &Eigenpairs, k: usize) {
+    let slices = &pairs.stats.slices;
+    assert!(slices.len() >= 2, "not sliced: {}", pairs.stats.method);
+    assert_eq!(slices[0].count_below[0], 0);
+    for w in slices.windows(2) {
+        assert_eq!(w[0].count_below[1], w[1].count_below[0]);
+        assert_eq!(w[0].interval[1], w[1].interval[0]);
+    }
+    for s in slices {
+        assert_eq!(s.pairs, s.count_below[1].min(k) - s.count_below[0].min(k));
+        let inside = pairs
+            .values
+            .iter()
+            .filter(|&&v| v > s.interval[0] && v <= s.interval[1])
+            .count();
+        assert_eq!(inside, s.pairs, "slice {:?}", s.interval);
+    }
+    assert_eq!(slices.iter().map(|s| s.pairs).sum::<usize>(), k);
+    assert!(slices.last().unwrap().count_below[1] >= k);
+}
+
+fn assert_sound(op: &LaplaceBeltrami, pairs: &Eigenpairs) {
+    assert!(pairs.values.windows(2).all(|w| w[0] <= w[1]));
+    let fresh = eigen::relative_residuals(op, &pairs.values, pairs.vectors.as_ref());
+    let worst = fresh.iter().cloned().fold(0.0, f64::max);
+    assert!(worst <= 1e-8, "max relative residual {worst:e}");
+    let defect = orthonormality_defect(op, pairs);
+    assert!(defect <= 1e-10, "ΦᵀMΦ − I = {defect:e}");
+}
+
+fn assert_same_values(a: &Eigenpairs, b: &Eigenpairs) {
+    let l1 = b.values[1];
+    for (x, y) in a.values.iter().zip(&b.values) {
+        let rel = (x - y).abs() / y.abs().max(l1);
+        assert!(rel <= 1e-10, "{x} vs {y}: {rel:e}");
+    }
+}
+
+#[test]
+fn sphere_clusters_to_l_30_complete_at_k_1000() {
+    let op = LaplaceBeltrami::new(&mesh::icosphere(5), MassKind::Lumped).unwrap();
+    let k = 1000;
+    let pairs = solve(&op, k, EigenOptions::default());
+    assert!(
+        !pairs.stats.slices.is_empty(),
+        "k = 1000 is sliced by default"
+    );
+    assert_counts_consistent(&pairs, k);
+    assert_sound(&op, &pairs);
+    // Cluster l = the 2l+1 values from l² on: their spread is well below the gaps that
+    // separate them from l − 1 and l + 1, and they approach l(l+1) at second order.
+    for l in 1..=30usize {
+        let members = &pairs.values[l * l..(l + 1) * (l + 1)];
+        let spread = members[members.len() - 1] - members[0];
+        let gap_below = members[0] - pairs.values[l * l - 1];
+        let gap_above = pairs.values[(l + 1) * (l + 1)] - members[members.len() - 1];
+        assert!(
+            spread < 0.5 * gap_below.min(gap_above),
+            "l = {l}: spread {spread}, gaps {gap_below} and {gap_above}"
+        );
+        let exact = (l * (l + 1)) as f64;
+        let mean = members.iter().sum::<f64>() / members.len() as f64;
+        // Second order in l·h at this resolution: ~1e-4·l² (measured 8% at l = 30).
+        assert!(
+            (mean - exact).abs() / exact < 1e-4 * (l * l) as f64 + 1e-3,
+            "l = {l}: {mean}"
+        );
+    }
+}
+
+#[test]
+fn sliced_equals_the_single_band() {
+    let op = LaplaceBeltrami::new(&mesh::icosphere(5), MassKind::Lumped).unwrap();
+    let k = 300;
+    let a = solve(&op, k, sliced(Vec::new()));
+    let b = solve(&op, k, single());
+    assert!(b.stats.slices.is_empty());
+    assert_counts_consistent(&a, k);
+    assert_sound(&op, &a);
+    assert_same_values(&a, &b);
+    // Same subspaces, cluster by cluster (l = 0..16 fill the first 289 pairs).
+    for l in 0..17usize {
+        let cols = l * l..(l + 1) * (l + 1);
+        let m = cols.len();
+        let (n, mut worst) = (op.n(), 1.0f64);
+        let mut mb = Mat::<f64>::zeros(n, m);
+        for (c, j) in cols.clone().enumerate() {
+            let x: Vec<f64> = b.vectors.col(j).iter().copied().collect();
+            let mut y = vec![0.0; n];
+            op.mass.apply(&x, &mut y);
+            for i in 0..n {
+                mb[(i, c)] = y[i];
+            }
+        }
+        let g = a.vectors.subcols(cols.start, m).transpose() * &mb;
+        let s = g.singular_values().unwrap();
+        for v in s {
+            worst = worst.min(v);
+        }
+        assert!(
+            worst >= 1.0 - 1e-8,
+            "l = {l}: smallest singular value {worst}"
+        );
+    }
+}
+
+#[test]
+fn a_cluster_on_a_slice_boundary_comes_out_whole() {
+    let op = LaplaceBeltrami::new(&mesh::icosphere(5), MassKind::Lumped).unwrap();
+    let k = 300;
+    let reference = solve(&op, k, single());
+    // The icosphere's l = 12 cluster holds exactly degenerate groups (icosahedral
+    // symmetry): put boundaries on one of them, and on the l = 15 cluster's middle.
+    let on_cluster = reference.values[12 * 12 + 6];
+    let also = reference.values[15 * 15 + 15];
+    let pairs = solve(&op, k, sliced(vec![60.0, on_cluster, also, 400.0]));
+    assert_counts_consistent(&pairs, k);
+    assert_sound(&op, &pairs);
+    assert_same_values(&pairs, &reference);
+    // The boundary moved off the cluster: every member lies on one side of it.
+    for s in &pairs.stats.slices {
+        for b in s.interval {
+            let near = reference
+                .values
+                .iter()
+                .filter(|&&v| (v - b).abs() < 1e-6 * b.abs())
+                .count();
+            assert_eq!(near, 0, "boundary {b} still sits on an eigenvalue");
+        }
+    }
+    let group: Vec<f64> = reference
+        .values
+        .iter()
+        .copied()
+        .filter(|v| (v - on_cluster).abs() < 1e-9 * on_cluster)
+        .collect();
+    assert!(group.len() >= 3, "a degenerate group: {group:?}");
+}
