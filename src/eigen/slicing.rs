@@ -194,6 +194,22 @@ pub(crate) fn solve(
             counts[last] = c;
         }
     }
+    // An interval holding far more than `s` pairs (Weyl's law is only asymptotic: a shape
+    // whose spectrum is denser somewhere) is bisected, so no slice's basis grows unbounded.
+    if options.slice_boundaries.is_empty() {
+        for _ in 0..4 * boundaries.len() {
+            let Some(j) = (0..boundaries.len()).find(|&j| {
+                let below = if j == 0 { 0 } else { counts[j - 1] };
+                counts[j] - below > 2 * s
+            }) else {
+                break;
+            };
+            let lower = if j == 0 { 0.0 } else { boundaries[j - 1] };
+            let mid = 0.5 * (lower + boundaries[j]);
+            boundaries.insert(j, mid);
+            counts.insert(j, count_below(op, mid, options)?);
+        }
+    }
     // Slices with no eigenvalue are merged into the next.
     let mut bounds = vec![f64::NEG_INFINITY];
     let mut below = vec![0usize];
