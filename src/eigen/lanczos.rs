@@ -403,22 +403,38 @@ impl ShiftInvertLanczos<'_> {
         self.sigma
     }
 
-    /// [`Self::solve_band`] with its helper threads set to `threads` for this call.
-    pub(crate) fn solve_band_threads(
+    /// [`Self::solve_band_sized`] with `threads` helper threads and the tolerance scaled by
+    /// `tolerance_factor`, for this call.
+    pub(crate) fn solve_band_tuned(
         &mut self,
         k: usize,
+        sized_for: usize,
         progress: &Progress,
         threads: usize,
+        tolerance_factor: f64,
     ) -> Result<Eigenpairs> {
-        let saved = self.options.threads;
+        let saved = self.options.clone();
         self.options.threads = threads;
-        let r = self.solve_band(k, progress);
-        self.options.threads = saved;
+        self.options.tolerance *= tolerance_factor;
+        let r = self.solve_band_sized(k, sized_for, progress);
+        self.options = saved;
         r
     }
 
     /// The k eigenpairs nearest −σ (for σ > 0: the lowest k) in one Krylov basis.
     pub(crate) fn solve_band(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
+        self.solve_band_sized(k, k, progress)
+    }
+
+    /// [`Self::solve_band`] with the basis sized for `sized_for ≥ k` pairs: a slice asks for
+    /// exactly the pairs it owns and gets a guard's worth of extra basis to converge them,
+    /// without waiting for the guard pairs themselves.
+    pub(crate) fn solve_band_sized(
+        &mut self,
+        k: usize,
+        sized_for: usize,
+        progress: &Progress,
+    ) -> Result<Eigenpairs> {
         check_k(self.op, k)?;
         let n = self.op.n();
         let b = self.options.block_size.clamp(1, 256);
@@ -426,7 +442,8 @@ impl ShiftInvertLanczos<'_> {
         // Basis of 3k (measured best against 2k and 4k on spheres: fewer restarts, and the
         // extra orthogonalisation costs less than the solves it saves; slices, whose wanted
         // pairs lie on both sides of the shift, converged far slower with 2k).
-        let m = round_up((3 * k).max(k + 3 * b));
+        let sized_for = sized_for.max(k);
+        let m = round_up((3 * sized_for).max(k + 3 * b));
         let dense = self.factor.is_none() || use_dense(n, m + b);
         // Iterative: the Krylov basis and its blocks.
         super::check_solve_memory(n, k, dense, m + 3 * b)?;

@@ -68,6 +68,11 @@ pub struct SliceStats {
     pub seconds: f64,
 }
 
+/// Slices converge to this fraction of the requested tolerance: pairs of different slices
+/// are M-orthogonal only to about residual × λ / gap, and 1e-9 keeps that below 1e-10 where
+/// 1e-8 measured 2e-10 (k = 1000 on a 10k sphere, slices 2 and 4).
+const SLICE_TOLERANCE_FACTOR: f64 = 0.1;
+
 /// Pairs per slice when none is given: a basis of 3× this stays cheap to orthogonalise.
 pub const DEFAULT_SLICE_PAIRS: usize = 100;
 
@@ -79,8 +84,8 @@ pub(crate) fn wanted(n: usize, k: usize, options: &EigenOptions) -> bool {
         Slicing::Off => false,
         Slicing::On => big_enough && k > s,
         // Below ~5 slices the extra factorisations, guards and interior convergence cost
-        // more than the smaller bases save (measured: k = 300 on 163k vertices 43 s sliced
-        // against 24 s in one band; k = 500 on 41k, 12.3 s against 14.3 s).
+        // more than the smaller bases save (measured: k = 300 on 41k vertices 6.1 s sliced
+        // against 5.9 s in one band; k = 1000, 16.9 s against 48 s).
         Slicing::Auto => big_enough && k >= 5 * s,
     }
 }
@@ -414,19 +419,25 @@ fn solve_interval(
 ) -> Result<Solved> {
     let t = Instant::now();
     let silent = progress.silent();
-    let wanted = count + guard(count.max(8));
+    // The `count` pairs nearest the midpoint are exactly the interval's; the basis is sized
+    // for a guard more, which speeds their convergence without waiting for the guard's.
+    let sized = count + guard(count.max(8));
     let pairs = match first {
-        Some(band) => band
-            .lock()
-            .unwrap()
-            .solve_band_threads(wanted, &silent, threads)?,
+        Some(band) => band.lock().unwrap().solve_band_tuned(
+            count,
+            sized,
+            &silent,
+            threads,
+            SLICE_TOLERANCE_FACTOR,
+        )?,
         None => {
             let opts = EigenOptions {
                 threads,
+                tolerance: SLICE_TOLERANCE_FACTOR * options.tolerance,
                 ..options.clone()
             };
             ShiftInvertLanczos::with_shift(op, opts, -0.5 * (lo + hi), &silent)?
-                .solve_band(wanted, &silent)?
+                .solve_band_sized(count, sized, &silent)?
         }
     };
     let owned: Vec<usize> = (0..pairs.len())
