@@ -364,7 +364,7 @@ pub fn run(
     let steps: Vec<&str> = o.steps.iter().map(|s| s.name()).collect();
     std::thread::scope(|scope| {
         for _ in 0..jobs {
-            scope.spawn(|| crate::eigen::with_threads(threads, || {
+            scope.spawn(|| {
                 // One render device per job, opened at its first picture.
                 let mut renderer: Option<crate::render::Renderer> = None;
                 loop {
@@ -434,7 +434,7 @@ pub fn run(
                     }
                     bar.inc(1);
                 }
-            }));
+            });
         }
     });
     Ok(summary.into_inner().unwrap())

@@ -243,9 +243,7 @@ pub fn eigen<'a>(
     let options = settings.eigen_options()?;
     let (op, operator_seconds) = single_operator(p, "eigen", settings)?;
     let t = Instant::now();
-    let pairs = eigen::with_threads(options.threads, || {
-        eigen::solve(&op, k, settings.backend, &options, progress)
-    })?;
+    let pairs = eigen::solve(&op, k, settings.backend, &options, progress)?;
     Ok(EigenResult {
         prepared: p,
         op,
@@ -261,17 +259,14 @@ pub fn eigen_each(
     settings: &Settings,
     progress: &Progress,
 ) -> Result<field::Spectra> {
-    let options = settings.eigen_options()?;
-    eigen::with_threads(options.threads, || {
-        field::Spectra::solve_k(
-            &p.mesh,
-            settings.mass,
-            k,
-            settings.backend,
-            &options,
-            progress,
-        )
-    })
+    field::Spectra::solve_k(
+        &p.mesh,
+        settings.mass,
+        k,
+        settings.backend,
+        &settings.eigen_options()?,
+        progress,
+    )
 }
 
 /// The lowest `k` pairs of `L φ = λ M φ` for matrices given by the caller (the Python
@@ -295,16 +290,14 @@ pub fn eigsh(
         )));
     }
     let sigma = op.natural_shift();
-    let pairs = eigen::with_threads(options.threads, || {
-        eigen::solve(&op, k, settings.backend, &options, progress)
-    })
-    .map_err(|e| match e {
-        Error::Numerical(m) if m.contains("Cholesky") => Error::InvalidRequest(format!(
-            "L + σM (σ = {sigma:.3e}) is not positive definite: L is indefinite (or M is not \
+    let pairs =
+        eigen::solve(&op, k, settings.backend, &options, progress).map_err(|e| match e {
+            Error::Numerical(m) if m.contains("Cholesky") => Error::InvalidRequest(format!(
+                "L + σM (σ = {sigma:.3e}) is not positive definite: L is indefinite (or M is not \
              positive definite); adf.eigsh needs L symmetric positive semi-definite ({m})"
-        )),
-        other => other,
-    })?;
+            )),
+            other => other,
+        })?;
     let scale = pairs.values.iter().fold(sigma, |m, v| m.max(v.abs()));
     if let Some(&low) = pairs.values.first()
         && low < -1e-8 * scale
@@ -355,18 +348,15 @@ pub fn spectra(
     settings: &Settings,
     progress: &Progress,
 ) -> Result<field::Spectra> {
-    let options = settings.eigen_options()?;
-    eigen::with_threads(options.threads, || {
-        field::Spectra::solve(
-            &p.mesh,
-            settings.mass,
-            t_min,
-            adf_options,
-            settings.backend,
-            &options,
-            progress,
-        )
-    })
+    field::Spectra::solve(
+        &p.mesh,
+        settings.mass,
+        t_min,
+        adf_options,
+        settings.backend,
+        &settings.eigen_options()?,
+        progress,
+    )
 }
 
 /// ADF_t for every t in `ts` (δ = `delta`) from one solve reaching the smallest t.

@@ -334,6 +334,13 @@ fn degree_for(amp: f64, a: f64, b: f64, lref: f64, max: usize) -> usize {
 
 impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
     fn solve(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
+        super::with_threads(self.options.threads, || self.solve_capped(k, progress))
+    }
+}
+
+impl<D: BlockDevice> FilteredSubspace<'_, D> {
+    /// [`EigenSolver::solve`] with the helper threads already capped.
+    fn solve_capped(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
         check_k(self.op, k)?;
         let start = Instant::now();
         let op = self.op;

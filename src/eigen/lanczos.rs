@@ -86,39 +86,43 @@ impl ShiftedFactor {
         .map_err(|e| numerical(format!("{e:?}")))?;
         let mut values = vec![0.0; symbolic.len_val()];
         let indefinite = sigma < 0.0;
-        if indefinite {
-            let mut buffer = MemBuffer::try_new(
-                symbolic.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
-            )
-            .map_err(|_| numerical("out of memory".into()))?;
+        let scratch = if indefinite {
+            symbolic.factorize_numeric_ldlt_scratch::<f64>(par, Default::default())
+        } else {
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default())
+        };
+        let mut buffer =
+            MemBuffer::try_new(scratch).map_err(|_| numerical("out of memory".into()))?;
+        let stack = MemStack::new(&mut buffer);
+        let (a, lower) = (k.as_ref(), Side::Lower);
+        let factorised = if indefinite {
             symbolic
                 .factorize_numeric_ldlt::<f64>(
                     &mut values,
-                    k.as_ref(),
-                    Side::Lower,
+                    a,
+                    lower,
                     Default::default(),
                     par,
-                    MemStack::new(&mut buffer),
+                    stack,
                     Default::default(),
                 )
-                .map_err(|e| numerical(format!("LDLᵀ at σ = {sigma:e}: {e:?}")))?;
+                .map(|_| ())
+                .map_err(|e| format!("LDLᵀ at σ = {sigma:e}: {e:?}"))
         } else {
-            let mut buffer = MemBuffer::try_new(
-                symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
-            )
-            .map_err(|_| numerical("out of memory".into()))?;
             symbolic
                 .factorize_numeric_llt::<f64>(
                     &mut values,
-                    k.as_ref(),
-                    Side::Lower,
+                    a,
+                    lower,
                     Default::default(),
                     par,
-                    MemStack::new(&mut buffer),
+                    stack,
                     Default::default(),
                 )
-                .map_err(|e| numerical(format!("{e:?}")))?;
-        }
+                .map(|_| ())
+                .map_err(|e| format!("{e:?}"))
+        };
+        factorised.map_err(numerical)?;
         let f = ShiftedFactor {
             symbolic,
             values,
@@ -382,18 +386,21 @@ pub(crate) fn sym_eig_desc(h: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
 
 impl EigenSolver for ShiftInvertLanczos<'_> {
     fn solve(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
-        check_k(self.op, k)?;
-        if self.sigma > 0.0
-            && self.factor.is_some()
-            && super::slicing::wanted(self.op.n(), k, &self.options)
-        {
-            let (op, options) = (self.op, self.options.clone());
-            if let Some(pairs) = super::slicing::solve(self, op, k, &options, progress)? {
-                return Ok(pairs);
+        super::with_threads(self.options.threads, || {
+            // Slicing asks for k ≥ 5 slices of pairs and k < n/4: k is valid there, and
+            // `solve_band` checks it otherwise.
+            if self.sigma > 0.0
+                && self.factor.is_some()
+                && super::slicing::wanted(self.op.n(), k, &self.options)
+            {
+                let (op, options) = (self.op, self.options.clone());
+                if let Some(pairs) = super::slicing::solve(self, op, k, &options, progress)? {
+                    return Ok(pairs);
+                }
+                // An inconsistency (a count not met): one band, which needs no counts.
             }
-            // An inconsistency (a count not met): one band, which needs no counts.
-        }
-        self.solve_band(k, progress)
+            self.solve_band(k, progress)
+        })
     }
 }
 

@@ -345,8 +345,9 @@ thread_local! {
 }
 
 /// Runs `f` with the solver's own helper threads capped at `threads` (0: all cores), so that
-/// `threads = 1` means one core (dataset pipelines run one solve per core).
-pub fn with_threads<T>(threads: usize, f: impl FnOnce() -> T) -> T {
+/// `threads = 1` means one core (dataset pipelines run one solve per core). Every solver's
+/// `solve` applies its options' cap this way.
+pub(crate) fn with_threads<T>(threads: usize, f: impl FnOnce() -> T) -> T {
     let old = THREAD_LIMIT.with(|l| l.replace(threads));
     let out = f();
     THREAD_LIMIT.with(|l| l.set(old));

@@ -10,18 +10,18 @@
 //! Completeness is proven, not hoped for: the number of eigenvalues below every interval
 //! boundary β is the number of negative pivots of `L − βM = LDLᵀ` (Sylvester's law of
 //! inertia), so every slice knows how many pairs it owns, and the pairs it returns are
-//! checked against that count. A boundary that falls inside a cluster of (near-)equal
-//! eigenvalues is moved into the nearest gap that both neighbouring slices have resolved and
-//! recounted, so clusters stay whole. Pairs near a boundary come from two different Krylov
-//! bases; they are M-orthonormalised together and re-solved by Rayleigh–Ritz, which makes
-//! them orthogonal to rounding. Any inconsistency (a count not met) falls back to the single
-//! band.
+//! checked against that count. A boundary with an eigenvalue next to it (a cluster of
+//! (near-)equal eigenvalues on it, which two slices would each resolve in a basis of their
+//! own) is removed and its two slices are solved again as one, so clusters stay whole. Pairs
+//! near a boundary come from two different Krylov bases; they are M-orthonormalised together
+//! and re-solved by Rayleigh–Ritz, which makes them orthogonal to rounding. Any other
+//! inconsistency (a count not met) falls back to the single band.
 //!
-//! The first band is the ordinary solve of the lowest pairs (positive definite shift). Its
-//! eigenvalues calibrate Weyl's law (`count(λ) ∝ λ` on a surface) to place the remaining
-//! boundaries at about [`EigenOptions::slice_pairs`] pairs apart. Slices are independent and
-//! run side by side on threads, as many at a time as memory allows (their bases are the
-//! working set); on separate machines each slice is one job given its interval.
+//! Boundaries come from Weyl's law (`count(λ) ≈ Aλ/4π` on a closed surface), about
+//! [`EigenOptions::slice_pairs`] pairs apart; the lowest interval is the ordinary solve at
+//! the positive definite shift. Slices are independent and run side by side on threads, as
+//! many at a time as memory allows (their bases are the working set); on separate machines
+//! each slice is one job given its interval.
 
 use super::lanczos::{ShiftInvertLanczos, ShiftedFactor};
 use super::{EigenOptions, Eigenpairs, relative_residuals};
@@ -56,10 +56,8 @@ pub struct SliceStats {
     pub interval: [f64; 2],
     /// Eigenvalues below `lo` and below `hi`, from the inertia of `L − βM`.
     pub count_below: [usize; 2],
-    /// Pairs returned by this slice (= the counts' difference).
+    /// Pairs returned by this slice (= the counts' difference, up to k).
     pub pairs: usize,
-    /// Pairs its Lanczos run was asked for (the slice's pairs plus a guard).
-    pub requested: usize,
     /// Operator applications.
     pub operator_applications: usize,
     /// Columns of its Krylov basis.
@@ -98,8 +96,8 @@ fn slice_pairs(options: &EigenOptions) -> usize {
     }
 }
 
-/// Extra pairs each Lanczos run is asked for beyond its slice: they converge with the rest
-/// and show the spectrum just outside the interval (where a boundary may have to move).
+/// Extra pairs a slice's Krylov basis is sized for beyond the pairs it owns: they speed the
+/// convergence of the owned pairs nearest the interval's ends (and need not converge).
 fn guard(pairs: usize) -> usize {
     (pairs / 4).max(12)
 }
@@ -274,7 +272,7 @@ pub(crate) fn solve(
     // 3. A slice whose pairs did not match its count has a boundary inside a cluster (its
     //    computed eigenvalues fall on the wrong side of it by rounding): it is solved again
     //    merged with its neighbour(s) across that boundary, so the cluster is inside one
-    //    interval. Rare (a boundary within ~1e-7 of an eigenvalue), and then costs a solve.
+    //    interval. Rare (a boundary within 1e-6 of an eigenvalue), and then costs a solve.
     let mut solved = solved;
     let mut keep: Vec<bool> = vec![true; bounds.len()]; // boundary j survives
     let near = |x: &Solved, b: f64| x.values.iter().any(|&v| (v - b).abs() <= 1e-6 * b.abs());
@@ -334,14 +332,13 @@ pub(crate) fn solve(
         below = merged_bounds.iter().map(|&j| old.1[j]).collect();
         let mut kept = Vec::new();
         for (j, x) in solved.into_iter().enumerate() {
-            if keep[j] || j == 0 {
+            if keep[j] {
                 kept.push(x);
             }
         }
         solved = kept;
     }
     let slices = bounds.len() - 1;
-    let old_bounds = bounds.clone();
 
     // 4. Pairs near each boundary come from two Krylov bases: a joint Rayleigh–Ritz makes
     //    them M-orthonormal to rounding.
@@ -380,12 +377,11 @@ pub(crate) fn solve(
             shift: if j == 0 {
                 -first_shift
             } else {
-                0.5 * (old_bounds[j] + old_bounds[j + 1])
+                0.5 * (bounds[j] + bounds[j + 1])
             },
             interval: [bounds[j], bounds[j + 1]],
             count_below: [below[j], below[j + 1]],
             pairs: below[j + 1].min(k) - below[j].min(k),
-            requested: part.values.len(),
             operator_applications: part.stats.operator_applications,
             basis_size: part.stats.basis_size,
             seconds: part.seconds,
