@@ -1,8 +1,9 @@
-//! `cargo bench --bench render`: one 1920×1080 picture of the 435k-vertex dragon (plain and
-//! coloured by a coordinate with iso-curves), device start-up included, on whatever adapter
-//! wgpu finds (lavapipe here).
+//! `cargo bench --bench render`: one 1920×1080 picture of the 435k-vertex dragon (plain, and
+//! coloured by a coordinate with iso-curves and legend) on the CPU rasteriser and on
+//! whatever GPU adapter wgpu finds (lavapipe here), side by side in one run; device start-up
+//! is timed separately. Prints the CPU/GPU ratio and how far the two pictures differ.
 
-use adf::render::{self, Colouring, RenderOptions};
+use adf::render::{Colouring, RenderOptions, Renderer, RendererKind};
 use std::time::Instant;
 
 mod common;
@@ -17,19 +18,52 @@ fn main() {
         height: 1080,
         ..Default::default()
     };
+    let t = Instant::now();
+    let gpu = Renderer::new(RendererKind::Gpu, None);
+    let start_up = t.elapsed().as_secs_f64();
+    match &gpu {
+        Ok(g) => println!("GPU adapter: {} (opened in {start_up:.2} s)", g.name()),
+        Err(e) => println!("no GPU adapter ({e}): CPU only"),
+    }
+    let cpu = Renderer::cpu();
     let z: Vec<f64> = m.positions.iter().map(|p| p[2]).collect();
+    println!(
+        "{:<28} {:>9} {:>9} {:>10} {:>14}",
+        "dragon435k 1920x1080", "cpu s", "gpu s", "cpu/gpu", "mean |diff|"
+    );
     for (name, c) in [
         ("plain", Colouring::Plain),
-        ("field+isolines", Colouring::Field(z)),
+        ("field+isolines+legend", Colouring::Field(z)),
     ] {
-        let t = Instant::now();
-        match render::render(&m, &c, None, &o) {
-            Ok(img) => println!(
-                "dragon435k 1920x1080 {name:<15} {:.2} s ({} px)",
-                t.elapsed().as_secs_f64(),
-                img.rgba.len() / 4
-            ),
-            Err(e) => println!("dragon435k {name}: {e}"),
+        // Best of three (the first run also warms caches and the allocator).
+        let time = |r: &Renderer| {
+            let mut best = f64::INFINITY;
+            let mut img = None;
+            for _ in 0..3 {
+                let t = Instant::now();
+                img = Some(r.render(&m, &c, None, &o).expect("render"));
+                best = best.min(t.elapsed().as_secs_f64());
+            }
+            (best, img.unwrap())
+        };
+        let (tc, ic) = time(&cpu);
+        match &gpu {
+            Ok(g) => {
+                let (tg, ig) = time(g);
+                let diff = ic
+                    .rgba
+                    .iter()
+                    .zip(&ig.rgba)
+                    .map(|(a, b)| (*a as f64 - *b as f64).abs())
+                    .sum::<f64>()
+                    / ic.rgba.len() as f64;
+                println!(
+                    "{name:<28} {tc:>9.3} {tg:>9.3} {:>10.2} {:>10.3}/255",
+                    tc / tg,
+                    diff
+                );
+            }
+            Err(_) => println!("{name:<28} {tc:>9.3} {:>9} {:>10} {:>14}", "-", "-", "-"),
         }
     }
 }

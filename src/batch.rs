@@ -308,14 +308,20 @@ fn process(
     };
     if wants(Step::Render) {
         use crate::render::{self, Colouring, RenderOptions, Renderer};
-        let mut ro = RenderOptions::default();
-        ro.set_view("60,20")?;
         if renderer.is_none() {
-            *renderer = Some(Renderer::new(o.eigen.adapter.clone())?);
+            *renderer = Some(Renderer::new(
+                render::RendererKind::Auto,
+                o.eigen.adapter.clone(),
+            )?);
         }
         let r = renderer.as_ref().unwrap();
         let skel = analysis.as_ref().map(|a| &a.skeleton);
+        let ro = RenderOptions {
+            label: Some(render::adf_label(fields[0].t)),
+            ..Default::default()
+        };
         let img = r.render(mesh, &Colouring::Field(fields[0].values.clone()), skel, &ro)?;
+        let ro = RenderOptions { label: None, ..ro };
         render::write_png(&dir.join("adf.png"), &img)?;
         if let (Some(a), true) = (&analysis, wants(Step::Segment)) {
             let img = r.render(mesh, &Colouring::Segments(a.face_labels.clone()), skel, &ro)?;

@@ -50,8 +50,8 @@ enum Command {
     Field {
         /// Mesh file (.obj, .off, .ply).
         mesh: PathBuf,
-        /// Scale parameter t (repeat for several).
-        #[arg(short, required = true, allow_negative_numbers = true)]
+        /// Scale parameter t, a number or a fraction such as 1/32 (repeat for several).
+        #[arg(short, required = true, allow_negative_numbers = true, value_parser = cli::args::parse_scale)]
         t: Vec<f64>,
         /// Smallest eigenpair weight exp(−tλ_i/λ₁) summed.
         #[arg(long, default_value_t = AdfOptions::default().delta)]
@@ -148,9 +148,14 @@ enum Command {
     Render {
         /// Mesh file (.obj, .off, .ply).
         mesh: PathBuf,
-        /// Scale t of the ADF shown (when neither --eigenvector nor --segments is given).
-        #[arg(short, default_value_t = 1.0)]
-        t: f64,
+        /// Scale t of the ADF shown (when neither --eigenvector nor --segments is given), a
+        /// number or a fraction; repeat with --sheet for several side by side.
+        #[arg(short, default_values_t = [1.0], allow_negative_numbers = true, value_parser = cli::args::parse_scale)]
+        t: Vec<f64>,
+        /// The ADF at every -t side by side, in one view, each with its own range and legend
+        /// (the paper's Figure 3).
+        #[arg(long, conflicts_with_all = ["eigenvector", "segments", "grid"])]
+        sheet: bool,
         /// Show eigenvector φ_I (blue–white–red) instead of the ADF.
         #[arg(long)]
         eigenvector: Option<usize>,
@@ -306,6 +311,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Render {
             mesh,
             t,
+            sheet,
             eigenvector,
             segments,
             skeleton,
@@ -315,7 +321,8 @@ fn run(cli: Cli) -> Result<()> {
             common,
         } => cli::render::run(
             &mesh,
-            t,
+            &t,
+            sheet,
             eigenvector,
             segments.as_deref(),
             skeleton.as_deref(),

@@ -437,6 +437,8 @@ pub struct SkeletonResult<'a> {
     pub spectra: field::Spectra,
     /// ADF at the coarsest t (what pictures show under the skeleton).
     pub coarse_adf: Vec<f64>,
+    /// That t.
+    pub coarse_t: f64,
     /// The summary `adf skeleton --json` and `adf segment --json` print.
     pub summary: Value,
 }
@@ -531,6 +533,7 @@ pub fn skeleton<'a>(
         analysis,
         spectra,
         coarse_adf,
+        coarse_t: options.t,
         summary,
     })
 }
@@ -555,6 +558,22 @@ pub fn picture(
         views.push(renderer.render(mesh, colouring, skeleton, &ov)?);
     }
     Ok(crate::render::Image::grid(&views, 2))
+}
+
+/// The ADF at each t as panels of a sheet (side by side, each titled "ADF, t = …").
+pub fn adf_panels(fields: &[field::AdfField]) -> Vec<crate::render::Panel> {
+    fields
+        .iter()
+        .map(|f| crate::render::Panel {
+            colouring: crate::render::Colouring::Field(f.values.clone()),
+            label: Some(crate::render::adf_label(f.t)),
+        })
+        .collect()
+}
+
+/// Columns of a sheet of `n` panels: one row up to 4, then rows of 4.
+pub fn sheet_columns(n: usize) -> usize {
+    n.clamp(1, 4)
 }
 
 /// Face labels for a prepared mesh from labels given per input face (as `adf segment`

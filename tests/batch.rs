@@ -226,10 +226,7 @@ fn a_killed_batch_resumes() {
 }
 
 #[test]
-fn batch_pictures_come_from_one_device_per_job() {
-    if !common::gpu_available() {
-        return;
-    }
+fn batch_pictures_without_a_gpu_driver() {
     let dir = tempfile::tempdir().unwrap();
     let mut names = Vec::new();
     for (k, m) in [
@@ -259,6 +256,8 @@ fn batch_pictures_come_from_one_device_per_job() {
             "2",
             "--quiet",
         ])
+        .env("VK_ICD_FILENAMES", "/nonexistent")
+        .env("VK_DRIVER_FILES", "/nonexistent")
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -270,7 +269,7 @@ fn batch_pictures_come_from_one_device_per_job() {
             pictures.push(bytes);
         }
     }
-    // Each mesh got its own pictures (the device carried no state from one to the next).
+    // Each mesh got its own pictures (the renderer carried no state from one to the next).
     pictures.sort();
     pictures.dedup();
     assert_eq!(pictures.len(), 6);

@@ -233,11 +233,32 @@ fn bad_input_exits_non_zero_with_a_one_line_message() {
     );
 }
 
+/// `adf` with every Vulkan driver hidden: a machine without a GPU driver.
+fn adf_without_gpu_driver(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_adf"))
+        .args(args)
+        .env("VK_ICD_FILENAMES", "/nonexistent")
+        .env("VK_DRIVER_FILES", "/nonexistent")
+        .env_remove("ADF_ADAPTER")
+        .output()
+        .unwrap()
+}
+
+/// Width and height of a PNG, and its pixels.
+fn read_png(path: &Path) -> (u32, u32, Vec<u8>) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    (info.width, info.height, buf)
+}
+
 #[test]
-fn demo_runs_the_pipeline_on_the_shipped_mesh() {
+fn demo_runs_the_pipeline_on_the_shipped_mesh_without_a_gpu_driver() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("demo");
-    let v = stdout_json(&adf(&[
+    let v = stdout_json(&adf_without_gpu_driver(&[
         "demo",
         "--out",
         out.to_str().unwrap(),
@@ -249,6 +270,103 @@ fn demo_runs_the_pipeline_on_the_shipped_mesh() {
         assert!(Path::new(&p).is_file(), "missing {}", p.display());
     }
     assert_eq!(v["field"]["fields"].as_array().unwrap().len(), 3);
+    // Every picture drawn, on the CPU: the Figure 3 sheet of three t side by side.
+    assert_eq!(v["pictures"]["renderer"], "cpu");
+    let (w, h, sheet) = read_png(&out.join("adf_sheet.png"));
+    assert_eq!((w, h), (3 * 640, 480));
+    let panel = |k: u32| -> Vec<u8> {
+        (0..h)
+            .flat_map(|y| {
+                let row = (4 * (y * w + k * 640)) as usize;
+                sheet[row..row + 4 * 640].to_vec()
+            })
+            .collect()
+    };
+    assert!(
+        panel(0) != panel(1) && panel(1) != panel(2),
+        "each t its own picture"
+    );
+    for name in ["skeleton.png", "segments.png"] {
+        let (_, _, px) = read_png(&out.join(name));
+        assert!(
+            px.chunks(4).any(|p| p[..3] == adf::render::BONE),
+            "{name}: skeleton drawn"
+        );
+    }
+}
+
+#[test]
+fn render_sheet_of_several_t_and_the_renderer_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let ok = |o: Output| assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let size = ["--size", "320x240", "--renderer", "cpu", "--quiet"];
+    ok(adf(&[
+        &[
+            "render",
+            &spot(),
+            "-t",
+            "2",
+            "-t",
+            "0.5",
+            "-t",
+            "1/32",
+            "--sheet",
+            "--out",
+            &p("sheet.png"),
+        ][..],
+        &size[..],
+    ]
+    .concat()));
+    let (w, h, sheet) = read_png(Path::new(&p("sheet.png")));
+    assert_eq!((w, h), (960, 240));
+    // Each panel is the picture of its own t (own range and legend), in one view.
+    for (k, t) in ["2", "0.5", "1/32"].iter().enumerate() {
+        let single = p(&format!("t{k}.png"));
+        ok(adf(&[
+            &["render", &spot(), "-t", t, "--out", &single][..],
+            &size[..],
+        ]
+        .concat()));
+        let (_, _, one) = read_png(Path::new(&single));
+        let mut differing = 0usize;
+        for y in 0..240usize {
+            for x in 0..320usize {
+                let a = &one[4 * (y * 320 + x)..4 * (y * 320 + x) + 3];
+                let i = 4 * (y * 960 + k * 320 + x);
+                let b = &sheet[i..i + 3];
+                differing += a.iter().zip(b).any(|(u, v)| u.abs_diff(*v) > 2) as usize;
+            }
+        }
+        // The legend column may be wider on the sheet (one width for all panels), which
+        // frames the mesh a little smaller: compare loosely.
+        assert!(
+            differing < 320 * 240 / 4,
+            "panel {k} (t = {t}) vs its own picture: {differing} px"
+        );
+    }
+    // Several -t without --sheet is refused with the fix; --renderer gpu without a driver says
+    // what to do instead, and auto falls back to the CPU.
+    let o = adf(&[
+        "render",
+        &spot(),
+        "-t",
+        "2",
+        "-t",
+        "1",
+        "--out",
+        &p("x.png"),
+    ]);
+    assert_eq!(o.status.code(), Some(4));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--sheet"));
+    let o = adf_without_gpu_driver(&["render", &spot(), "--renderer", "gpu", "--out", &p("x.png")]);
+    assert_eq!(o.status.code(), Some(5));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--renderer cpu"));
+    assert!(!Path::new(&p("x.png")).exists());
+    let o = adf_without_gpu_driver(&["render", &spot(), "--json", "--quiet", "--out", &p("y.png")]);
+    assert_eq!(stdout_json(&o)["renderer"], "cpu");
+    let o = adf(&["render", &spot(), "-t", "1/0x", "--out", &p("x.png")]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("fraction such as 1/32"));
 }
 
 #[test]
@@ -392,9 +510,6 @@ fn skeleton_segment_and_evaluate_from_the_command_line() {
 
 #[test]
 fn render_and_png_shortcuts() {
-    if !common::gpu_available() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
     let png = |f: &str| {

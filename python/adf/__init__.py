@@ -525,30 +525,40 @@ def render(
     faces: Any,
     values: Any = None,
     *,
-    t: float | None = None,
+    t: float | Sequence[float] | None = None,
     signed: bool = False,
     segments: Any = None,
     skeleton: Skeleton | None = None,
-    view: str = "front",
+    label: str | None = None,
+    view: str = "auto",
     size: tuple[int, int] = (800, 600),
     isolines: int = 10,
     grid: bool = False,
+    renderer: str = "auto",
     path: str | os.PathLike | None = None,
     adapter: str | None = None,
 ) -> np.ndarray:
     """A picture of the mesh: per-vertex ``values`` (viridis with iso-curves and legend, or
     blue–white–red symmetric about 0 with ``signed=True``), ``segments`` (one label per
-    face), the ADF at ``t`` (computed), or plain grey; a :class:`Skeleton` drawn through the
-    surface. ``view`` is front, side, back, top or ``"AZ,EL"`` in degrees; ``size`` is
-    ``(width, height)``; ``grid`` gives a 2×2 sheet of the four views.
+    face), the ADF at ``t`` (computed; a sequence of t gives them side by side in one view,
+    each with its own range and legend — the paper's Figure 3), or plain grey; a
+    :class:`Skeleton` drawn through the surface. ``label`` titles the legend (default: "ADF,
+    t = 1/2" for the ADF, "field", "signed field", "segments: n").
+
+    ``view`` is ``"auto"`` (along the shape's axis of least extent, up along its largest: the
+    same picture however the mesh is rotated), front, side, back, top (the file's axes) or
+    ``"AZ,EL"`` in degrees; ``size`` is ``(width, height)`` of one picture; ``grid`` gives a
+    2×2 sheet of the four named views. ``renderer`` is ``"auto"`` (a hardware GPU if there is
+    one, else the CPU), ``"gpu"`` (any adapter, lavapipe included; :class:`GpuError` without
+    one) or ``"cpu"`` — no driver is needed for a picture.
 
     Returns an ``(H, W, 4)`` uint8 RGBA array, and writes a PNG to ``path`` when given.
-    Needs a GPU adapter (lavapipe will do); without one it raises :class:`GpuError`.
     """
     v, f = _vertices(vertices), _faces(faces)
     width, height = (int(size[0]), int(size[1]))
     vals = None
     labels = None
+    ts: list[float] = [1.0]
     if segments is not None:
         kind = "segments"
         labels = np.ascontiguousarray(np.asarray(segments).astype(np.int64, copy=False))
@@ -559,6 +569,9 @@ def render(
             raise ValueError(f"values must be one per vertex, (N,), got shape {vals.shape}")
     elif t is not None:
         kind = "adf"
+        ts = [float(x) for x in np.atleast_1d(np.asarray(t, dtype=np.float64))]
+        if not ts:
+            raise ValueError("t is an empty sequence")
     else:
         kind = "plain"
     return _adf.render_image(
@@ -567,13 +580,15 @@ def render(
         kind,
         vals,
         labels,
-        float(t) if t is not None else 1.0,
+        ts,
+        label,
         skeleton.to_json() if skeleton is not None else None,
         width,
         height,
         view,
         int(isolines),
         bool(grid),
+        renderer,
         os.fspath(path) if path is not None else None,
         _options(adapter=adapter),
     )

@@ -518,7 +518,7 @@ fn evaluate(labels_ours: &Bound<'_, PyAny>, labels_truth: &Bound<'_, PyAny>) -> 
 }
 
 /// An (H, W, 4) uint8 picture; `kind` is "field", "signed", "segments", "plain" or "adf"
-/// (the ADF at `t`, computed here).
+/// (the ADF at each of `ts`, computed here; several side by side).
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
 fn render_image<'py>(
@@ -528,13 +528,15 @@ fn render_image<'py>(
     kind: &str,
     values: Option<PyReadonlyArray1<'py, f64>>,
     segment_labels: Option<&Bound<'py, PyAny>>,
-    t: f64,
+    ts: Vec<f64>,
+    label: Option<String>,
     skeleton_json: Option<String>,
     width: u32,
     height: u32,
     view: &str,
     isolines: u32,
     grid: bool,
+    renderer: &str,
     path: Option<PathBuf>,
     options: &Bound<'py, PyDict>,
 ) -> PyResult<Bound<'py, PyArray3<u8>>> {
@@ -585,24 +587,45 @@ fn render_image<'py>(
         width,
         height,
         isolines,
+        label,
+        renderer: render::RendererKind::parse(renderer).map_err(to_py_err)?,
         adapter: s.eigen.adapter.clone(),
         ..Default::default()
     };
     o.set_view(view).map_err(to_py_err)?;
+    if ts.len() > 1 && grid {
+        return Err(PyValueError::new_err(
+            "grid (four views) and several t (side by side) do not combine",
+        ));
+    }
     let image = run_released(py, |progress| {
+        let renderer = render::Renderer::new(o.renderer, o.adapter.clone())?;
         let colouring = match colouring {
             Some(c) => c,
             None => {
-                // The ADF at t on the mesh as given (its own numbering).
+                // The ADF at each t on the mesh as given (its own numbering), one solve.
                 let p = pipeline::prepare(&m, &s)?;
-                let adf_options = adf::field::AdfOptions::default();
-                let spectra = pipeline::spectra(&p, t, &adf_options, &s, progress)?;
-                let values = spectra.adf(t, &adf_options)?.values;
-                let values = p.vertex_values_to_input(&values, f64::NAN);
-                render::Colouring::Field(values)
+                let delta = adf::field::AdfOptions::default().delta;
+                let r = pipeline::fields(&p, &ts, delta, &s, progress)?;
+                let mut panels = pipeline::adf_panels(&r.fields);
+                for panel in &mut panels {
+                    if let render::Colouring::Field(v) = &mut panel.colouring {
+                        *v = p.vertex_values_to_input(v, f64::NAN);
+                    }
+                }
+                if panels.len() > 1 {
+                    let columns = pipeline::sheet_columns(panels.len());
+                    let image = renderer.sheet(&m, &panels, skel.as_ref(), &o, columns)?;
+                    if let Some(path) = &path {
+                        render::write_png(path, &image)?;
+                    }
+                    return Ok(image);
+                }
+                let panel = panels.swap_remove(0);
+                o.label = o.label.clone().or(panel.label);
+                panel.colouring
             }
         };
-        let renderer = render::Renderer::new(o.adapter.clone())?;
         let image = pipeline::picture(&renderer, &m, &colouring, skel.as_ref(), &o, grid)?;
         if let Some(path) = &path {
             render::write_png(path, &image)?;

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 
 import numpy as np
@@ -106,20 +105,37 @@ def test_skeleton_needs_a_closed_surface():
         adf.skeleton(V, F)
 
 
-def test_render_returns_rgba_or_a_gpu_error(tmp_path, spot):
+def test_render_needs_no_gpu_and_matches_the_cli(tmp_path, spot):
     V, F = spot
-    try:
-        img = adf.render(V, F, adf.adf(V, F, 1.0), size=(160, 120), path=tmp_path / "a.png")
-    except adf.GpuError as e:
-        # No adapter here; where lavapipe is installed (CI) that is a failure.
-        if os.environ.get("ADF_REQUIRE_GPU") == "1":
-            raise
-        assert "adapter" in str(e)
-        print(f"SKIPPED the picture checks: {e}")
-        return
+    # The CPU rasteriser always draws; "auto" never fails for want of a driver.
+    img = adf.render(V, F, t=0.5, size=(160, 120), renderer="cpu", path=tmp_path / "a.png")
     assert img.shape == (120, 160, 4) and img.dtype == np.uint8
     assert (tmp_path / "a.png").stat().st_size > 0
-    seg = adf.render(V, F, segments=adf.segment(V, F), size=(80, 60))
+    assert (img[..., :3] < 250).any(), "something drawn"
+    auto = adf.render(V, F, t=0.5, size=(160, 120))
+    assert auto.shape == img.shape
+    # The same picture as `adf render` (same engine, same defaults).
+    cli_png = tmp_path / "cli.png"
+    subprocess.run(
+        [str(cli()), "render", str(ROOT / "assets" / "spot.obj"), "-t", "1/2"]
+        + ["--size", "160x120", "--renderer", "cpu", "--out", str(cli_png), "--quiet"],
+        check=True,
+    )
+    with open(tmp_path / "a.png", "rb") as a, open(cli_png, "rb") as b:
+        assert a.read() == b.read()
+    # Several t: side by side, each panel as wide as one picture.
+    sheet = adf.render(V, F, t=[2, 0.5, 1 / 32], size=(160, 120), renderer="cpu")
+    assert sheet.shape == (120, 480, 4)
+    assert not np.array_equal(sheet[:, :160], sheet[:, 160:320])
+    seg = adf.render(V, F, segments=adf.segment(V, F), size=(80, 60), renderer="cpu")
     assert seg.shape == (60, 80, 4)
     with pytest.raises(ValueError, match="values has 3 entries"):
         adf.render(V, F, np.zeros(3), size=(80, 60))
+    with pytest.raises(ValueError, match="--renderer must be auto, gpu or cpu"):
+        adf.render(V, F, size=(80, 60), renderer="opengl")
+
+
+def test_render_on_a_named_adapter_that_is_missing_raises_gpu_error(spot):
+    V, F = spot
+    with pytest.raises(adf.GpuError, match="no-such-adapter"):
+        adf.render(V, F, size=(80, 60), renderer="gpu", adapter="no-such-adapter")

@@ -11,6 +11,16 @@ use adf::skeleton::{self, SkeletonOptions};
 use clap::{Args, ValueEnum};
 use std::path::Path;
 
+/// A scale t on the command line: a number or a fraction ("0.5", "1/32").
+pub fn parse_scale(s: &str) -> std::result::Result<f64, String> {
+    let number = |x: &str| x.trim().parse::<f64>().ok();
+    let value = match s.split_once('/') {
+        Some((p, q)) => number(p).zip(number(q)).map(|(p, q)| p / q),
+        None => number(s),
+    };
+    value.ok_or_else(|| format!("expected a number or a fraction such as 1/32, got {s:?}"))
+}
+
 #[derive(Args, Clone)]
 pub struct Common {
     /// Print a JSON summary on stdout (everything else goes to stderr).
@@ -129,8 +139,8 @@ impl SolverArgs {
 
 #[derive(Args, Clone)]
 pub struct SkeletonArgs {
-    /// Coarsest scale t.
-    #[arg(short, default_value_t = SkeletonOptions::default().t)]
+    /// Coarsest scale t (a number or a fraction).
+    #[arg(short, default_value_t = SkeletonOptions::default().t, value_parser = parse_scale, allow_negative_numbers = true)]
     pub t: f64,
     /// ε = κμ, the joint threshold.
     #[arg(long, default_value_t = SkeletonOptions::default().kappa)]
@@ -139,7 +149,7 @@ pub struct SkeletonArgs {
     #[arg(long, conflicts_with = "t_min")]
     pub levels: Option<usize>,
     /// Finest t (sets the levels: t, t/2, … down to ≥ this).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_scale)]
     pub t_min: Option<f64>,
 }
 
@@ -154,8 +164,9 @@ pub struct PictureArgs {
     /// Iso-curves of the field.
     #[arg(long, default_value_t = 10)]
     pub isolines: u32,
-    /// front, side, back, top, or AZ,EL in degrees.
-    #[arg(long, default_value = "front")]
+    /// auto (along the shape's axis of least extent, up along its largest), front, side,
+    /// back, top (the file's axes), or AZ,EL in degrees.
+    #[arg(long, default_value = "auto")]
     pub view: String,
     /// Picture size WxH in pixels.
     #[arg(long, default_value = "800x600")]
@@ -163,6 +174,10 @@ pub struct PictureArgs {
     /// A 2×2 contact sheet of the front, side, back and top views.
     #[arg(long)]
     pub grid: bool,
+    /// auto (a hardware GPU if there is one, else the CPU), gpu (any adapter, lavapipe
+    /// included) or cpu.
+    #[arg(long, default_value = "auto")]
+    pub renderer: String,
 }
 
 impl Default for PictureArgs {
@@ -170,21 +185,23 @@ impl Default for PictureArgs {
     fn default() -> Self {
         PictureArgs {
             isolines: 10,
-            view: "front".into(),
+            view: "auto".into(),
             size: "800x600".into(),
             grid: false,
+            renderer: "auto".into(),
         }
     }
 }
 
 impl PictureArgs {
-    fn options(&self, adapter: Option<String>) -> Result<render::RenderOptions> {
+    pub fn options(&self, adapter: Option<String>) -> Result<render::RenderOptions> {
         let bad = || Error::InvalidRequest(format!("--size must be WxH, got {:?}", self.size));
         let (w, h) = self.size.split_once(['x', 'X']).ok_or_else(bad)?;
         let mut o = render::RenderOptions {
             width: w.trim().parse().map_err(|_| bad())?,
             height: h.trim().parse().map_err(|_| bad())?,
             isolines: self.isolines,
+            renderer: render::RendererKind::parse(&self.renderer)?,
             adapter,
             ..Default::default()
         };
@@ -192,16 +209,21 @@ impl PictureArgs {
         Ok(o)
     }
 
+    /// Renders `colouring` (its legend titled `label`) to `out`.
     pub fn render(
         &self,
         mesh: &TriMesh,
         colouring: &render::Colouring,
+        label: Option<String>,
         skeleton: Option<&skeleton::Skeleton>,
         adapter: Option<String>,
         out: &Path,
     ) -> Result<()> {
-        let o = self.options(adapter)?;
-        let renderer = render::Renderer::new(o.adapter.clone())?;
+        let o = render::RenderOptions {
+            label,
+            ..self.options(adapter)?
+        };
+        let renderer = render::Renderer::new(o.renderer, o.adapter.clone())?;
         let image = pipeline::picture(&renderer, mesh, colouring, skeleton, &o, self.grid)?;
         render::write_png(out, &image)
     }

@@ -61,18 +61,11 @@ pub fn run(out: &Path, common: &Common) -> Result<()> {
         "segments.ply",
         "summary.json",
     ];
-    // Pictures, where a GPU adapter (or lavapipe) exists; the rest of the demo does not need one.
-    let pictures = demo_pictures(out, &p.mesh, &r.fields, &analysis);
-    let pictures_note = match &pictures {
-        Ok(names) => {
-            outputs.extend(names.iter().copied());
-            "rendered".to_string()
-        }
-        Err(e) => {
-            eprintln!("adf demo: pictures skipped: {e}");
-            format!("skipped: {e}")
-        }
-    };
+    // Pictures: on a GPU, else on the CPU (never skipped).
+    let renderer = render::Renderer::new(render::RendererKind::Auto, None)?;
+    outputs.extend(demo_pictures(
+        out, &renderer, &p.mesh, &r.fields, &analysis,
+    )?);
     let s = &analysis.skeleton;
     let summary = json!({
         "mesh": "spot.obj (Keenan Crane, public domain)",
@@ -84,7 +77,7 @@ pub fn run(out: &Path, common: &Common) -> Result<()> {
             "bones": s.bones.len(),
             "segments": analysis.segments,
         },
-        "pictures": pictures_note,
+        "pictures": { "renderer": renderer.name() },
         "outputs": outputs,
         "seconds_total": start.elapsed().as_secs_f64(),
     });
@@ -118,25 +111,29 @@ pub fn run(out: &Path, common: &Common) -> Result<()> {
     Ok(())
 }
 
-/// The demo's pictures: the ADF at each t, the skeleton over ADF_1, the segmentation.
+/// The demo's pictures: the ADF at each t side by side (the paper's Figure 3), the skeleton
+/// over plain grey, the segmentation with the skeleton.
 fn demo_pictures(
     out: &Path,
+    renderer: &render::Renderer,
     mesh: &TriMesh,
     fields: &[field::AdfField],
     analysis: &Analysis,
 ) -> Result<Vec<&'static str>> {
-    let mut o = render::RenderOptions {
+    let o = render::RenderOptions {
         width: 640,
         height: 480,
         ..Default::default()
     };
-    o.set_view("60,20")?;
-    let renderer = render::Renderer::new(None)?;
-    let names = ["adf_t2.png", "adf_t0.5.png", "adf_t1_32.png"];
-    for (f, name) in fields.iter().zip(names) {
-        let img = renderer.render(mesh, &render::Colouring::Field(f.values.clone()), None, &o)?;
-        render::write_png(&out.join(name), &img)?;
-    }
+    let panels = pipeline::adf_panels(fields);
+    let sheet = renderer.sheet(
+        mesh,
+        &panels,
+        None,
+        &o,
+        pipeline::sheet_columns(panels.len()),
+    )?;
+    render::write_png(&out.join("adf_sheet.png"), &sheet)?;
     let skel = &analysis.skeleton;
     let plain = renderer.render(mesh, &render::Colouring::Plain, Some(skel), &o)?;
     render::write_png(&out.join("skeleton.png"), &plain)?;
@@ -147,8 +144,5 @@ fn demo_pictures(
         &o,
     )?;
     render::write_png(&out.join("segments.png"), &seg)?;
-    Ok(names
-        .into_iter()
-        .chain(["skeleton.png", "segments.png"])
-        .collect())
+    Ok(vec!["adf_sheet.png", "skeleton.png", "segments.png"])
 }

@@ -80,7 +80,15 @@ pub fn run(
     }
     if let Some(o) = png {
         let colouring = render::Colouring::Field(r.fields[0].values.clone());
-        PictureArgs::default().render(&p.mesh, &colouring, None, solver.adapter.clone(), o)?;
+        let label = Some(render::adf_label(r.fields[0].t));
+        PictureArgs::default().render(
+            &p.mesh,
+            &colouring,
+            label,
+            None,
+            solver.adapter.clone(),
+            o,
+        )?;
     }
     if common.json {
         print_json_with_peak_memory(&r.summary);

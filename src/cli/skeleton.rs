@@ -54,12 +54,14 @@ fn prepared(
 fn picture(
     r: &SkeletonResult,
     colouring: render::Colouring,
+    label: Option<String>,
     solver: &SolverArgs,
     out: &Path,
 ) -> Result<()> {
     PictureArgs::default().render(
         &r.prepared.mesh,
         &colouring,
+        label,
         Some(&r.analysis.skeleton),
         solver.adapter.clone(),
         out,
@@ -80,6 +82,7 @@ pub fn skeleton(
         picture(
             &r,
             render::Colouring::Field(r.coarse_adf.clone()),
+            Some(render::adf_label(r.coarse_t)),
             solver,
             o,
         )?;
@@ -120,7 +123,7 @@ pub fn segment(
     let r = analyse(path, &p, args, solver, common)?;
     if let Some(o) = png {
         let colouring = render::Colouring::Segments(r.analysis.face_labels.clone());
-        picture(&r, colouring, solver, o)?;
+        picture(&r, colouring, None, solver, o)?;
     }
     if let Some(o) = out {
         output::write_seg(o, &r.face_labels_in_input_numbering())?;

@@ -172,16 +172,19 @@ pub struct GpuDevice {
     lose_after: Option<usize>,
 }
 
-fn no_adapter(why: impl std::fmt::Display) -> Error {
-    Error::Device(format!(
-        "no usable GPU adapter ({why}); use --backend cpu (or cpu-iterative) instead"
-    ))
+/// What the eigen solver suggests when no adapter opens.
+pub(crate) const EIGEN_FALLBACK: &str = "use --backend cpu (or cpu-iterative) instead";
+
+fn no_adapter(why: impl std::fmt::Display, fallback: &str) -> Error {
+    Error::Device(format!("no usable GPU adapter ({why}); {fallback}"))
 }
 
 /// Opens a headless device on the chosen adapter (`wanted` name substring, else `ADF_ADAPTER`,
-/// else the default high-performance adapter) with the adapter's own buffer limits.
+/// else the default high-performance adapter) with the adapter's own buffer limits; the error
+/// without one ends with `fallback`, what the caller can do instead.
 pub(crate) fn open_device(
     wanted: Option<String>,
+    fallback: &str,
 ) -> Result<(wgpu::Device, wgpu::Queue, AdapterInfo, wgpu::Limits)> {
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
         backends: wgpu::Backends::PRIMARY,
@@ -202,14 +205,17 @@ pub(crate) fn open_device(
                         .contains(&name.to_lowercase())
                 })
                 .ok_or_else(|| {
-                    no_adapter(format!(
-                        "none matches {name:?}; available: {}",
-                        if names.is_empty() {
-                            "none".to_string()
-                        } else {
-                            names.join(", ")
-                        }
-                    ))
+                    no_adapter(
+                        format!(
+                            "none matches {name:?}; available: {}",
+                            if names.is_empty() {
+                                "none".to_string()
+                            } else {
+                                names.join(", ")
+                            }
+                        ),
+                        fallback,
+                    )
                 })?
         }
         None => pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
@@ -218,7 +224,7 @@ pub(crate) fn open_device(
             compatible_surface: None,
             apply_limit_buckets: false,
         }))
-        .map_err(no_adapter)?,
+        .map_err(|e| no_adapter(e, fallback))?,
     };
     let ai = adapter.get_info();
     let info = AdapterInfo {
@@ -244,14 +250,14 @@ pub(crate) fn open_device(
         required_limits: limits.clone(),
         ..Default::default()
     }))
-    .map_err(|e| no_adapter(format!("{}: {e}", info.name)))?;
+    .map_err(|e| no_adapter(format!("{}: {e}", info.name), fallback))?;
     Ok((device, queue, info, limits))
 }
 
 impl GpuDevice {
     /// Opens an adapter and uploads the operator.
     pub fn new(op: &DeviceOperator, config: &GpuConfig) -> Result<Self> {
-        let (device, queue, info, limits) = open_device(config.adapter.clone())?;
+        let (device, queue, info, limits) = open_device(config.adapter.clone(), EIGEN_FALLBACK)?;
         let error = Arc::new(Mutex::new(None::<String>));
         {
             let error = error.clone();
