@@ -94,14 +94,17 @@ pub fn parse_components(s: &str) -> Result<Components> {
     }
 }
 
-/// Skeleton options from the front ends' parameters: coarsest `t`, `kappa`, and the levels
-/// either given or implied by a finest `t_min` (t, t/2, … down to ≥ t_min).
+/// Skeleton options from the front ends' parameters: coarsest `t`, `kappa`, the levels
+/// either given or implied by a finest `t_min` (t, t/2, … down to ≥ t_min), and the
+/// geometry (`inside` or `paper`).
 pub fn skeleton_options(
     t: f64,
     kappa: f64,
     levels: Option<usize>,
     t_min: Option<f64>,
+    geometry: &str,
 ) -> Result<SkeletonOptions> {
+    let geometry = skeleton::Geometry::parse(geometry)?;
     if !(t > 0.0 && t.is_finite()) {
         return Err(Error::InvalidRequest(format!(
             "-t must be positive, got {t}"
@@ -133,6 +136,7 @@ pub fn skeleton_options(
         t,
         kappa,
         levels,
+        geometry,
         ..Default::default()
     })
 }

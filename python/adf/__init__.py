@@ -405,8 +405,10 @@ class Skeleton:
         return self._json
 
 
-def _skeleton(v: np.ndarray, f: np.ndarray, t, kappa, levels, t_min, opts) -> Skeleton:
-    text, vertex_labels, face_labels, details = _adf.skeleton(v, f, t, kappa, levels, t_min, opts)
+def _skeleton(v: np.ndarray, f: np.ndarray, t, kappa, levels, t_min, geometry, opts) -> Skeleton:
+    text, vertex_labels, face_labels, details = _adf.skeleton(
+        v, f, t, kappa, levels, t_min, geometry, opts
+    )
     s = json.loads(text)
     return Skeleton(
         nodes=[
@@ -446,6 +448,7 @@ def skeleton(
     kappa: float = 0.05,
     levels: int | None = None,
     t_min: float | None = None,
+    geometry: str = "inside",
     backend: str = "cpu",
     tolerance: float = 1e-8,
     threads: int = 0,
@@ -457,8 +460,11 @@ def skeleton(
     """The skeleton of §5 from the ADF's Reeb graphs at ``t, t/2, …`` (a closed manifold).
 
     ``kappa`` sets the joint threshold ``ε = κμ``; ``levels`` (default 3) or ``t_min`` (the
-    finest t) set the hierarchy. Returns a :class:`Skeleton`. Solver options as for
-    :func:`eigen`; open or non-manifold meshes are a ``ValueError``.
+    finest t) set the hierarchy. ``geometry="inside"`` (default) puts bone polylines through
+    each level-set cycle's centre about every 1% of the bounding-box diagonal, smoothed and
+    kept inside the surface with the joint centres; ``"paper"`` is §5.5 as written. Returns a
+    :class:`Skeleton`. Solver options as for :func:`eigen`; open or non-manifold meshes are a
+    ``ValueError``.
     """
     v, f = _vertices(vertices), _faces(faces)
     opts = _options(
@@ -470,7 +476,7 @@ def skeleton(
         components=components,
         repair=bool(repair),
     )
-    return _skeleton(v, f, float(t), float(kappa), levels, t_min, opts)
+    return _skeleton(v, f, float(t), float(kappa), levels, t_min, geometry, opts)
 
 
 def segment(
@@ -481,6 +487,7 @@ def segment(
     kappa: float = 0.05,
     levels: int | None = None,
     t_min: float | None = None,
+    geometry: str = "inside",
     backend: str = "cpu",
     tolerance: float = 1e-8,
     threads: int = 0,
@@ -498,6 +505,7 @@ def segment(
         kappa=kappa,
         levels=levels,
         t_min=t_min,
+        geometry=geometry,
         backend=backend,
         tolerance=tolerance,
         threads=threads,

@@ -46,6 +46,7 @@ def skeleton(
     kappa: float,
     levels: int | None,
     t_min: float | None,
+    geometry: str,
     options: dict[str, Any],
 ) -> tuple[str, npt.NDArray[np.int64], npt.NDArray[np.int64], str]: ...
 def evaluate(labels_ours: npt.NDArray[np.int64], labels_truth: npt.NDArray[np.int64]) -> str: ...

@@ -120,11 +120,14 @@ fn demo_pictures(
     fields: &[field::AdfField],
     analysis: &Analysis,
 ) -> Result<Vec<&'static str>> {
-    let o = render::RenderOptions {
+    // Spot's file is y-up: a fixed three-quarter view shows it standing (the shape's own
+    // view would stand a quadruped on end, its longest extent up).
+    let mut o = render::RenderOptions {
         width: 640,
         height: 480,
         ..Default::default()
     };
+    o.set_view("60,20")?;
     let panels = pipeline::adf_panels(fields);
     let sheet = renderer.sheet(
         mesh,

@@ -16,11 +16,13 @@ mod clean;
 mod generate;
 mod read;
 mod topology;
+mod winding;
 pub use clean::{Component, Components, Prepared};
 
 pub use generate::{grid_square, icosphere, torus};
 pub use read::load;
 pub use topology::{ComponentSize, LISTED_COMPONENTS, MeshReport};
+pub use winding::winding_numbers;
 
 use crate::error::{Error, Result};
 

@@ -50,9 +50,10 @@ pub enum Colouring {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum View {
     /// Along the surface's axis of least extent, up along its largest (area-weighted
-    /// principal axes; signs from the skewness along each axis): the same picture however
-    /// the file is rotated — an animal or a standing figure from the side, a flat part
-    /// face-on.
+    /// principal axes; signs from the skewness along each axis: the camera on the side of the
+    /// longer tail of the least axis, the longer tail of the largest axis down): the same
+    /// picture however the file is rotated — an animal or a standing figure from the side, a
+    /// flat part face-on.
     Shape,
     /// Fixed in the file's axes: azimuth about y (0: looking down −z) and elevation, degrees.
     Angles {

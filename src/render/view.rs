@@ -93,8 +93,10 @@ pub(super) struct CameraFrame {
 pub(super) fn frame(mesh: &TriMesh, view: View) -> CameraFrame {
     let (back, up) = match view {
         View::Shape => {
+            // The camera on the side the least axis's longer tail points to (a face's nose
+            // towards the viewer); the largest axis's longer tail (legs, a stem) points down.
             let (axes, _) = principal_axes(mesh);
-            (DVec3::from_array(axes[2]), DVec3::from_array(axes[0]))
+            (DVec3::from_array(axes[2]), -DVec3::from_array(axes[0]))
         }
         View::Angles { azimuth, elevation } => {
             let (az, el) = (azimuth.to_radians(), elevation.to_radians());

@@ -36,6 +36,9 @@
 //! assert_eq!(a.face_labels.len(), ellipsoid.num_faces());
 //! ```
 
+mod geometry;
+pub use geometry::{GeometryReport, geometry_report};
+
 use crate::error::{Error, Result};
 use crate::mesh::TriMesh;
 use crate::reeb::{CriticalKind, ReebGraph, reeb_graph};
@@ -51,8 +54,38 @@ pub struct SkeletonOptions {
     /// Levels t, t/2, …, t/2^(levels−1); refinement stops early when no improvement joint is
     /// left.
     pub levels: usize,
-    /// Level-set bands per bone polyline.
+    /// Level-set bands per bone polyline, at least.
     pub samples: usize,
+    /// How bone polylines and joint centres are placed.
+    pub geometry: Geometry,
+}
+
+/// Placement of the skeleton's points.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Geometry {
+    /// §5.5 as written: joint centres at the joint area's centroid, bone polylines through
+    /// the centroids of `samples` level sets per bone.
+    Paper,
+    /// Beyond the paper (the default): polylines through the centre of each level-set cycle
+    /// about every 1% of the bounding-box diagonal, smoothed; any point or joint centre that
+    /// falls outside the surface (a bent limb, a cup's wall) moved to the middle of the
+    /// nearest wall; tips just inside their maximum vertex.
+    #[default]
+    Inside,
+}
+
+impl Geometry {
+    /// `inside` or `paper`.
+    pub fn parse(s: &str) -> Result<Geometry> {
+        match s {
+            "inside" => Ok(Geometry::Inside),
+            "paper" => Ok(Geometry::Paper),
+            other => Err(Error::InvalidRequest(format!(
+                "--geometry must be inside or paper; got {other:?}"
+            ))),
+        }
+    }
 }
 
 impl Default for SkeletonOptions {
@@ -62,6 +95,7 @@ impl Default for SkeletonOptions {
             kappa: 0.05,
             levels: 3,
             samples: 8,
+            geometry: Geometry::Inside,
         }
     }
 }
@@ -553,6 +587,7 @@ pub fn analyse(
     levels: &[Level],
     weights: &[f64],
     samples: usize,
+    geometry: Geometry,
 ) -> Result<Analysis> {
     let first = levels
         .first()
@@ -575,7 +610,7 @@ pub fn analyse(
         .map(|&l| l as usize + 1)
         .max()
         .unwrap_or(0);
-    let skeleton = assemble(mesh, &s, &levels[..used], weights, samples);
+    let skeleton = assemble(mesh, &s, &levels[..used], weights, samples, geometry);
     Ok(Analysis {
         skeleton,
         face_labels,
@@ -610,7 +645,52 @@ fn assemble(
     levels: &[Level],
     weights: &[f64],
     samples: usize,
+    geometry: Geometry,
 ) -> Skeleton {
+    let refined = geometry == Geometry::Inside;
+    let inside_test = refined.then(|| geometry::InsideTest::new(mesh));
+    let spacing = 0.01 * geometry::diagonal(mesh);
+    let normals = if refined {
+        geometry::vertex_normals(mesh)
+    } else {
+        Vec::new()
+    };
+    // A point outside the surface (a level-set centre of a bent limb, a cup's cavity) or on
+    // it (a one-vertex joint) moves to the middle of the nearest wall: from the surface vertex
+    // nearest to it — nearest to `hint` when given, the previous point's side, so a polyline
+    // through a cavity keeps to one side — halfway along the chord of the inward normal
+    // (refined only).
+    let pull_near = |p: [f64; 3], hint: Option<[f64; 3]>| -> [f64; 3] {
+        let Some(it) = &inside_test else { return p };
+        if it.clearly_inside(p, 1e-4 * spacing) {
+            return p;
+        }
+        let Some((v, _)) = hint
+            .and_then(|h| geometry::nearest_vertex(mesh, h))
+            .or_else(|| geometry::nearest_vertex(mesh, p))
+        else {
+            return p;
+        };
+        let (q, d) = (mesh.positions[v], normals[v].map(|x| -x));
+        geometry::depth_along(mesh, q, d)
+            .map(|t| [0, 1, 2].map(|k| q[k] + 0.5 * t * d[k]))
+            .filter(|&m| it.clearly_inside(m, 1e-4 * spacing))
+            .unwrap_or(p)
+    };
+    let pull = |p: [f64; 3]| pull_near(p, None);
+    // The interior points of a polyline, in order, each outside one towards the side its
+    // predecessor was moved to.
+    let pull_polyline = |points: &mut [[f64; 3]]| {
+        let n = points.len();
+        if n < 3 {
+            return;
+        }
+        let original = points.to_vec();
+        for i in 1..n - 1 {
+            let shift = [0, 1, 2].map(|d| points[i - 1][d] + original[i][d] - original[i - 1][d]);
+            points[i] = pull_near(original[i], Some(shift));
+        }
+    };
     let nj = s.joints.len();
     let mut joint_vertices: Vec<Vec<u32>> = vec![Vec::new(); nj];
     let mut bone_vertices: Vec<Vec<u32>> = vec![Vec::new(); s.bones.len()];
@@ -636,15 +716,31 @@ fn assemble(
             } else {
                 NodeKind::Joint
             },
-            position: centroid(mesh, &joint_vertices[j], weights),
+            position: pull(centroid(mesh, &joint_vertices[j], weights)),
             vertices: joint_vertices[j].clone(),
         });
     }
     for (t, &v) in s.tips.iter().enumerate() {
+        let p = mesh.positions[v as usize];
+        // Refined: a quarter of the way along the inward normal's chord, at most half a
+        // spacing, so the bone ends inside the surface at its maximum vertex.
+        let position = match &inside_test {
+            Some(it) => {
+                let d = normals[v as usize].map(|x| -x);
+                geometry::depth_along(mesh, p, d)
+                    .map(|depth| {
+                        let step = (0.25 * depth).min(0.5 * spacing);
+                        [0, 1, 2].map(|k| p[k] + step * d[k])
+                    })
+                    .filter(|&q| it.clearly_inside(q, 1e-4 * spacing))
+                    .unwrap_or(p)
+            }
+            None => p,
+        };
         nodes.push(SkeletonNode {
             id: nj + t,
             kind: NodeKind::Tip,
-            position: mesh.positions[v as usize],
+            position,
             vertices: vec![v],
         });
     }
@@ -669,7 +765,7 @@ fn assemble(
         if parents.len() == 1 && children >= 2 {
             let part = joint_part(parents[0], j);
             if !part.is_empty() {
-                node.position = centroid(mesh, &part, weights);
+                node.position = pull(centroid(mesh, &part, weights));
             }
         }
     }
@@ -694,12 +790,26 @@ fn assemble(
                 let (lo, hi) = (values[v[0] as usize], values[v[v.len() - 1] as usize]);
                 let inside: std::collections::HashSet<u32> = v.iter().copied().collect();
                 let faces: Vec<&[u32; 3]> = vertex_faces_of(mesh, &inside);
-                let count = count.max(1);
-                let mut out = Vec::new();
-                for k in 0..count {
-                    let y = lo + (hi - lo) * (k as f64 + 0.5) / count as f64;
-                    if let Some(c) = level_set_centre(mesh, values, &faces, y) {
-                        out.push((y, c));
+                let centres = |count: usize| {
+                    let mut out = Vec::new();
+                    for k in 0..count {
+                        let y = lo + (hi - lo) * (k as f64 + 0.5) / count as f64;
+                        if let Some(c) = level_set_centre(mesh, values, &faces, y) {
+                            out.push((y, c));
+                        }
+                    }
+                    out
+                };
+                let mut out = centres(count.max(1));
+                if refined && out.len() >= 2 {
+                    // As many level sets as the region's length needs for one every spacing.
+                    let length: f64 = out
+                        .windows(2)
+                        .map(|w| geometry::norm([0, 1, 2].map(|d| w[1].1[d] - w[0].1[d])))
+                        .sum();
+                    let dense = ((length / spacing).ceil() as usize + 1).clamp(count, 400);
+                    if dense > out.len() {
+                        out = centres(dense);
                     }
                 }
                 if out.is_empty() {
@@ -731,6 +841,17 @@ fn assemble(
                 }
             }
             polyline.push(nodes[to].position);
+            if let Some(it) = &inside_test {
+                // Every point inside, one every `spacing`, then smoothed inside; twice, as
+                // moving points inside can open gaps.
+                pull_polyline(&mut polyline);
+                for _ in 0..2 {
+                    let mut even = geometry::resample(&polyline, spacing);
+                    pull_polyline(&mut even);
+                    geometry::smooth_inside(&mut even, it, 12);
+                    polyline = even;
+                }
+            }
             SkeletonBone {
                 id: b,
                 from,
@@ -741,6 +862,31 @@ fn assemble(
             }
         })
         .collect();
+    // A tip still on the surface (a sharp spike, whose inward normal misleads) moves towards
+    // its bone's previous point, as far as it stays inside (refined only).
+    if let Some(it) = &inside_test {
+        for bone in &mut bones {
+            let n = bone.polyline.len();
+            if nodes[bone.to].kind != NodeKind::Tip || n < 2 {
+                continue;
+            }
+            let (tip, prev) = (bone.polyline[n - 1], bone.polyline[n - 2]);
+            if it.clearly_inside(tip, 1e-4 * spacing) {
+                continue;
+            }
+            let gap = geometry::norm([0, 1, 2].map(|d| prev[d] - tip[d]));
+            let mut s = (0.5 * spacing).min(0.5 * gap) / gap.max(f64::MIN_POSITIVE);
+            for _ in 0..6 {
+                let q = [0, 1, 2].map(|d| tip[d] + s * (prev[d] - tip[d]));
+                if it.clearly_inside(q, 1e-4 * spacing) {
+                    bone.polyline[n - 1] = q;
+                    nodes[bone.to].position = q;
+                    break;
+                }
+                s = (2.0 * s).min(1.0);
+            }
+        }
+    }
     // Dissolve regular joints with exactly two bone ends on two different bones.
     let mut alive = vec![true; nodes.len()];
     loop {
@@ -908,7 +1054,7 @@ pub fn skeletonize(
         let mu = mu(&pairs.values, field.pairs_used, t, op.area);
         levels.push(Level::new(mesh, t, field.values, mu, options.kappa)?);
     }
-    analyse(mesh, &levels, &weights, options.samples)
+    analyse(mesh, &levels, &weights, options.samples, options.geometry)
 }
 
 /// Faces with at least two vertices in a region.
