@@ -50,13 +50,7 @@ fn main() {
         match &gpu {
             Ok(g) => {
                 let (tg, ig) = time(g);
-                let diff = ic
-                    .rgba
-                    .iter()
-                    .zip(&ig.rgba)
-                    .map(|(a, b)| (*a as f64 - *b as f64).abs())
-                    .sum::<f64>()
-                    / ic.rgba.len() as f64;
+                let diff = ic.mean_difference(&ig);
                 println!(
                     "{name:<28} {tc:>9.3} {tg:>9.3} {:>10.2} {:>10.3}/255",
                     tc / tg,

@@ -441,13 +441,7 @@ fn the_default_view_comes_from_the_shape_not_the_file_axes() {
         let img = r
             .render(&turned, &Colouring::Field(field.clone()), None, &o)
             .unwrap();
-        let diff: f64 = img
-            .rgba
-            .iter()
-            .zip(&reference.rgba)
-            .map(|(a, b)| (*a as f64 - *b as f64).abs())
-            .sum::<f64>()
-            / img.rgba.len() as f64;
+        let diff = img.mean_difference(&reference);
         assert!(diff < 0.5, "rotation {q:?}: mean difference {diff}");
         // Seen in the file's fixed axes the rotated egg looks different.
         let fixed = r
@@ -461,13 +455,7 @@ fn the_default_view_comes_from_the_shape_not_the_file_axes() {
                 },
             )
             .unwrap();
-        let fixed_diff: f64 = fixed
-            .rgba
-            .iter()
-            .zip(&reference.rgba)
-            .map(|(a, b)| (*a as f64 - *b as f64).abs())
-            .sum::<f64>()
-            / img.rgba.len() as f64;
+        let fixed_diff = fixed.mean_difference(&reference);
         assert!(
             fixed_diff > 5.0,
             "control: a fixed view differs ({fixed_diff})"
@@ -501,13 +489,7 @@ fn a_flat_part_is_seen_face_on() {
 /// Mean per-channel difference, and how many of `mask`'s pixels in `a` have one within a
 /// pixel in `b` (both ways, the smaller share).
 fn compare(a: &Image, b: &Image, mask: impl Fn([u8; 4]) -> bool) -> (f64, f64, usize) {
-    let mean = a
-        .rgba
-        .iter()
-        .zip(&b.rgba)
-        .map(|(p, q)| (*p as f64 - *q as f64).abs())
-        .sum::<f64>()
-        / a.rgba.len() as f64;
+    let mean = a.mean_difference(b);
     let near = |img: &Image, x: u32, y: u32| {
         (x.saturating_sub(1)..=(x + 1).min(img.width - 1)).any(|u| {
             (y.saturating_sub(1)..=(y + 1).min(img.height - 1)).any(|v| mask(img.pixel(u, v)))

@@ -220,6 +220,21 @@ impl Image {
         }
     }
 
+    /// Mean absolute difference per channel byte from another picture of the same size (0 to
+    /// 255; `inf` for pictures of different sizes).
+    pub fn mean_difference(&self, other: &Image) -> f64 {
+        if (self.width, self.height) != (other.width, other.height) {
+            return f64::INFINITY;
+        }
+        let sum: u64 = self
+            .rgba
+            .iter()
+            .zip(&other.rgba)
+            .map(|(a, b)| a.abs_diff(*b) as u64)
+            .sum();
+        sum as f64 / self.rgba.len().max(1) as f64
+    }
+
     /// Tiles pictures of equal size into a grid, `columns` wide.
     pub fn grid(images: &[Image], columns: usize) -> Image {
         let (w, h) = (images[0].width, images[0].height);
