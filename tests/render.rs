@@ -269,7 +269,7 @@ fn the_legend_has_its_own_margin_and_none_is_kept_without_one() {
         };
         let field = Colouring::Field(x);
         let img = r.render(&e, &field, None, &o).unwrap();
-        let m = render::legend_width(&field, &o);
+        let m = render::legend_width(&field, false, &o);
         assert!(m > 40 && m < 400, "{name}: legend width {m}");
         let y = img.height / 2;
         let edge = img.width - m;
@@ -291,7 +291,7 @@ fn the_legend_has_its_own_margin_and_none_is_kept_without_one() {
                 legend,
                 ..o.clone()
             };
-            assert_eq!(render::legend_width(c, &o), 0, "{name}");
+            assert_eq!(render::legend_width(c, false, &o), 0, "{name}");
             let img = r.render(&e, c, None, &o).unwrap();
             assert!(
                 row_has_mesh(&img, 800 - 120..800),
@@ -330,7 +330,7 @@ fn the_legend_names_the_field_in_legible_text_with_its_range() {
     };
     let field = Colouring::Field(x.clone());
     let a = r.render(&e, &field, None, &o).unwrap();
-    let m = render::legend_width(&field, &o);
+    let m = render::legend_width(&field, false, &o);
     let legend_x = 800 - m;
     let ink = |p: [u8; 4]| p[0] < 110 && p[1] < 110 && p[2] < 110;
     // The title: a line of dark glyphs at the top of the legend, at least 10 px tall.
@@ -354,7 +354,7 @@ fn the_legend_names_the_field_in_legible_text_with_its_range() {
     ];
     let sheet = r.sheet(&e, &panels, None, &o, 2).unwrap();
     assert_eq!((sheet.width, sheet.height), (1600, 600));
-    let m = render::legend_width(&field, &o);
+    let m = render::legend_width(&field, false, &o);
     let legend_x = 800 - m;
     let differs = |y0: u32, y1: u32, x0: u32, x1: u32| {
         (y0..y1).any(|y| (x0..x1).any(|x| sheet.pixel(x, y) != sheet.pixel(x + 800, y)))
@@ -365,11 +365,24 @@ fn the_legend_names_the_field_in_legible_text_with_its_range() {
     );
     assert!(differs(0, 60, legend_x, 800), "the titles differ");
     assert!(differs(60, 600, legend_x, 800), "the numbers differ");
+    // Plain grey with a skeleton: a key to the skeleton's colours (and none without one).
+    let s = mesh::icosphere(4);
+    let skel = inner_bone();
+    assert_eq!(render::legend_width(&Colouring::Plain, false, &o), 0);
+    let m = render::legend_width(&Colouring::Plain, true, &o);
+    assert!(m > 40, "skeleton key width {m}");
+    let img = r.render(&s, &Colouring::Plain, Some(&skel), &o).unwrap();
+    for c in [BONE, render::JOINT, render::IMPROVEMENT] {
+        assert!(
+            bbox(&img, 800 - m, 800, |p| close(p, c, 0)).is_some(),
+            "key colour {c:?} in the legend"
+        );
+    }
     // Segments: the count in words and one swatch per segment.
     let s = mesh::icosphere(4);
     let seg = Colouring::Segments(quadrant_labels(&s));
     let img = r.render(&s, &seg, None, &o).unwrap();
-    let m = render::legend_width(&seg, &o);
+    let m = render::legend_width(&seg, false, &o);
     for l in 0..4 {
         let c = adf::output::segment_colour(l);
         let swatch = bbox(&img, 800 - m, 800, |p| close(p, c, 0)).expect("swatch");

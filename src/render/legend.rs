@@ -90,7 +90,17 @@ enum Key {
     Bar { signed: bool, range: (f64, f64) },
     /// One swatch per segment label (none when they do not fit).
     Swatches(Vec<u32>),
+    /// What the skeleton's colours mean.
+    Skeleton,
 }
+
+/// The skeleton key's rows: colour, drawn as a disc (else a bar), words.
+const SKELETON_KEY: [([u8; 3], bool, &str); 4] = [
+    (super::BONE, false, "bone"),
+    (super::JOINT, true, "joint"),
+    (super::IMPROVEMENT, true, "improvement joint"),
+    (super::BONE, true, "tip"),
+];
 
 /// A laid-out legend for a `width`×`height` picture.
 pub(super) struct Legend {
@@ -175,6 +185,28 @@ impl Legend {
         }
     }
 
+    pub(super) fn skeleton_key(title: String, w: u32, h: u32) -> Legend {
+        let px = text_px(h);
+        let pad = px * 0.6;
+        let widest = SKELETON_KEY
+            .iter()
+            .map(|(_, _, s)| text::width(s, px))
+            .fold(0.0, f32::max);
+        let body = px + pad * 0.6 + widest;
+        let margin = pad * 2.0 + text::width(&title, px).max(body);
+        Legend {
+            title,
+            key: Key::Skeleton,
+            px,
+            pad,
+            columns: 1,
+            rows: SKELETON_KEY.len(),
+            column_width: 0.0,
+            margin: (margin.ceil() as u32).min(w / 2),
+            picture: (w, h),
+        }
+    }
+
     /// Keeps at least `margin` pixels (the legend stays at the left of its column).
     pub(super) fn widen_to(&mut self, margin: u32) {
         self.margin = self.margin.max(margin);
@@ -232,6 +264,36 @@ impl Legend {
                     // Each number centred on its height along the bar.
                     let y = y0 as f32 + (1.0 - at as f32) * (bh - 1) as f32;
                     text::draw(img, lx, y + ascent * 0.35, &s, px, text::INK);
+                }
+            }
+            Key::Skeleton => {
+                let row = px * 1.35;
+                for (i, &(colour, disc, words)) in SKELETON_KEY.iter().enumerate() {
+                    let (cx, cy) = (x0 + px * 0.5, top + i as f32 * row + px * 0.5);
+                    // A disc (joints, tips: as big as they are drawn relative to a bone) or a
+                    // short thick bar (bones).
+                    let r = if words == "tip" { px * 0.25 } else { px * 0.45 };
+                    for dy in -(px as i64)..=(px as i64) {
+                        for dx in -(px as i64)..=(px as i64) {
+                            let (fx, fy) = (dx as f32, dy as f32);
+                            let hit = if disc {
+                                fx * fx + fy * fy <= r * r
+                            } else {
+                                fx.abs() <= px * 0.5 && fy.abs() <= px * 0.12
+                            };
+                            if hit {
+                                img.put(cx.round() as i64 + dx, cy.round() as i64 + dy, colour);
+                            }
+                        }
+                    }
+                    text::draw(
+                        img,
+                        x0 + px + pad * 0.6,
+                        cy + ascent * 0.35,
+                        words,
+                        px,
+                        text::INK,
+                    );
                 }
             }
             Key::Swatches(labels) => {

@@ -105,7 +105,8 @@ pub struct RenderOptions {
     pub isolines: u32,
     /// Lambert/Blinn shading (off: exact colours, for tests).
     pub lighting: bool,
-    /// Draw the legend (fields and segments); no margin is kept without it.
+    /// Draw the legend (fields, segments, a skeleton over plain grey); no margin is kept
+    /// without it.
     pub legend: bool,
     /// The legend's title ("ADF, t = 1/2", "φ₁₂"); `None`: "field", "signed field" or
     /// "segments: n".
@@ -463,7 +464,7 @@ impl Renderer {
         };
         let margin = panels
             .iter()
-            .map(|p| legend_width(&p.colouring, &with_label(p)))
+            .map(|p| legend_width(&p.colouring, skeleton.is_some(), &with_label(p)))
             .max()
             .unwrap_or(0);
         let mut images = Vec::with_capacity(panels.len());
@@ -546,7 +547,7 @@ fn prepare(
             });
         }
     }
-    let mut legend = make_legend(colouring, range, options);
+    let mut legend = make_legend(colouring, range, skeleton.is_some(), options);
     if let Some(l) = &mut legend {
         l.widen_to(min_margin.min(options.width / 2));
     }
@@ -583,6 +584,7 @@ fn prepare(
 fn make_legend(
     colouring: &Colouring,
     range: (f64, f64),
+    with_skeleton: bool,
     options: &RenderOptions,
 ) -> Option<legend::Legend> {
     if !options.legend {
@@ -620,20 +622,26 @@ fn make_legend(
                 options.height,
             ))
         }
+        // Plain grey with a skeleton: a key to its colours.
+        Colouring::Plain if with_skeleton => Some(legend::Legend::skeleton_key(
+            options.label.clone().unwrap_or_else(|| "skeleton".into()),
+            options.width,
+            options.height,
+        )),
         Colouring::Plain => None,
     }
 }
 
-/// Pixels the legend of this picture takes at its right edge; 0 when none is drawn (the mesh
-/// is then framed in the whole width).
-pub fn legend_width(colouring: &Colouring, options: &RenderOptions) -> u32 {
+/// Pixels the legend of this picture takes at its right edge (`with_skeleton`: a skeleton is
+/// drawn too); 0 when none is drawn (the mesh is then framed in the whole width).
+pub fn legend_width(colouring: &Colouring, with_skeleton: bool, options: &RenderOptions) -> u32 {
     let range = match colouring {
         Colouring::Field(v) | Colouring::Signed(v) => {
             finite_range(v, matches!(colouring, Colouring::Signed(_)))
         }
         _ => (0.0, 1.0),
     };
-    make_legend(colouring, range, options).map_or(0, |l| l.width())
+    make_legend(colouring, range, with_skeleton, options).map_or(0, |l| l.width())
 }
 
 /// The colour scale's range: min to max, or symmetric about 0 for signed values.
