@@ -1,5 +1,8 @@
-//! How a skeleton sits in its surface: the share of its points inside (generalised winding
-//! number > ½), whether its joint centres are, and how smooth its bones are.
+//! Skeleton geometry: placing its points inside the surface (a fast inside test, chords along
+//! inward normals, resampling and smoothing that never leaves the inside — used by
+//! [`super::Geometry::Inside`]), and measuring how a skeleton sits in its surface: the share
+//! of its points inside (generalised winding number > ½), whether its joint centres are, how
+//! smooth and how dense its bones are.
 
 use super::{NodeKind, Skeleton};
 use crate::mesh::TriMesh;
