@@ -150,6 +150,30 @@ impl TriMesh {
     }
 }
 
+impl TriMesh {
+    /// Area-weighted unit vertex normals (outwards for an outward-oriented mesh; zero at a
+    /// vertex whose faces have no area).
+    pub fn vertex_normals(&self) -> Vec<[f64; 3]> {
+        let mut n = vec![[0.0; 3]; self.num_vertices()];
+        for f in &self.faces {
+            let [a, b, c] = f.map(|v| self.positions[v as usize]);
+            let w = cross(sub(b, a), sub(c, a));
+            for &i in f {
+                for d in 0..3 {
+                    n[i as usize][d] += w[d];
+                }
+            }
+        }
+        for v in &mut n {
+            let l = norm(*v);
+            if l > 0.0 {
+                *v = v.map(|x| x / l);
+            }
+        }
+        n
+    }
+}
+
 pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }

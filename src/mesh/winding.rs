@@ -2,20 +2,11 @@
 //! subtends at a point over 4π — 1 inside, 0 outside, ½ on the surface, and a graceful
 //! in-between for imperfect meshes. Used to keep skeletons inside the shape and to measure it.
 
-use super::TriMesh;
+use super::{TriMesh, cross, dot, norm, sub};
 
 /// Solid angle of triangle (a, b, c) seen from the origin (Van Oosterom & Strackee 1983).
 fn solid_angle(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
-    let len = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    let dot = |u: [f64; 3], v: [f64; 3]| u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
-    let cross = |u: [f64; 3], v: [f64; 3]| {
-        [
-            u[1] * v[2] - u[2] * v[1],
-            u[2] * v[0] - u[0] * v[2],
-            u[0] * v[1] - u[1] * v[0],
-        ]
-    };
-    let (la, lb, lc) = (len(a), len(b), len(c));
+    let (la, lb, lc) = (norm(a), norm(b), norm(c));
     let numerator = dot(a, cross(b, c));
     let denominator = la * lb * lc + dot(a, b) * lc + dot(b, c) * la + dot(c, a) * lb;
     2.0 * numerator.atan2(denominator)
@@ -25,10 +16,7 @@ fn solid_angle(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
 /// inside). Points are split over threads; each costs one pass over the faces.
 pub fn winding_numbers(mesh: &TriMesh, points: &[[f64; 3]]) -> Vec<f64> {
     let one = |p: &[f64; 3]| {
-        let rel = |v: u32| {
-            let q = mesh.positions[v as usize];
-            [q[0] - p[0], q[1] - p[1], q[2] - p[2]]
-        };
+        let rel = |v: u32| sub(mesh.positions[v as usize], *p);
         mesh.faces
             .iter()
             .map(|f| solid_angle(rel(f[0]), rel(f[1]), rel(f[2])))

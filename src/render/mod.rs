@@ -31,7 +31,7 @@ use crate::error::{Error, Result};
 use crate::mesh::TriMesh;
 use crate::skeleton::{NodeKind, Skeleton};
 use bytemuck::{Pod, Zeroable};
-use glam::{Mat4, Vec3, Vec4};
+use glam::{Mat4, Vec4};
 
 /// What colours the surface.
 #[derive(Clone, Debug)]
@@ -315,21 +315,6 @@ struct Frame {
     height: u32,
 }
 
-fn vertex_normals(mesh: &TriMesh) -> Vec<Vec3> {
-    let mut n = vec![Vec3::ZERO; mesh.num_vertices()];
-    for f in &mesh.faces {
-        let p = f.map(|v| {
-            let q = mesh.positions[v as usize];
-            Vec3::new(q[0] as f32, q[1] as f32, q[2] as f32)
-        });
-        let fnrm = (p[1] - p[0]).cross(p[2] - p[0]); // area-weighted
-        for &v in f {
-            n[v as usize] += fnrm;
-        }
-    }
-    n.into_iter().map(|v| v.normalize_or_zero()).collect()
-}
-
 /// Renders a mesh to an image with the rasteriser `options.renderer` picks (opened for this
 /// one picture; a [`Renderer`] keeps its device for many).
 pub fn render(
@@ -514,7 +499,7 @@ fn prepare(
         }
         Colouring::Plain => (2.0, (0.0, 1.0), None),
     };
-    let normals = vertex_normals(mesh);
+    let normals = mesh.vertex_normals();
     let mut vertices = Vec::with_capacity(3 * mesh.num_faces());
     for (fi, f) in mesh.faces.iter().enumerate() {
         let colour = match colouring {
@@ -541,7 +526,7 @@ fn prepare(
                 .unwrap_or(0.0);
             vertices.push(MeshVertex {
                 position: [p[0] as f32, p[1] as f32, p[2] as f32],
-                normal: normals[v as usize].to_array(),
+                normal: normals[v as usize].map(|x| x as f32),
                 value,
                 colour,
             });

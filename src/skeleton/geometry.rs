@@ -5,7 +5,7 @@
 //! smooth and how dense its bones are.
 
 use super::{NodeKind, Skeleton};
-use crate::mesh::TriMesh;
+use crate::mesh::{TriMesh, cross, dot, norm, sub};
 use serde::Serialize;
 
 /// Geometry figures of a skeleton in its mesh.
@@ -42,30 +42,13 @@ impl GeometryReport {
 /// Degrees between `a → b` and `b → c` (0 for a straight line); `None` where a segment has
 /// no length.
 pub(super) fn turning_degrees(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> Option<f64> {
-    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let v = [c[0] - b[0], c[1] - b[1], c[2] - b[2]];
+    let (u, v) = (sub(b, a), sub(c, b));
     let (lu, lv) = (norm(u), norm(v));
     if lu == 0.0 || lv == 0.0 {
         return None;
     }
-    let cos = (u[0] * v[0] + u[1] * v[1] + u[2] * v[2]) / (lu * lv);
+    let cos = dot(u, v) / (lu * lv);
     Some(cos.clamp(-1.0, 1.0).acos().to_degrees())
-}
-
-pub(super) fn norm(v: [f64; 3]) -> f64 {
-    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
-}
-
-/// The length of the mesh's bounding-box diagonal.
-pub(super) fn diagonal(mesh: &TriMesh) -> f64 {
-    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-    for p in &mesh.positions {
-        for d in 0..3 {
-            lo[d] = lo[d].min(p[d]);
-            hi[d] = hi[d].max(p[d]);
-        }
-    }
-    norm([hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]])
 }
 
 /// Measures a skeleton against its (closed, outward-oriented) mesh.
@@ -88,7 +71,7 @@ pub fn geometry_report(mesh: &TriMesh, skeleton: &Skeleton) -> GeometryReport {
     let (mut longest, mut total, mut segments) = (0.0f64, 0.0, 0usize);
     for b in &skeleton.bones {
         for s in b.polyline.windows(2) {
-            let l = norm([s[1][0] - s[0][0], s[1][1] - s[0][1], s[1][2] - s[0][2]]);
+            let l = norm(sub(s[1], s[0]));
             longest = longest.max(l);
             total += l;
             segments += 1;
@@ -100,6 +83,7 @@ pub fn geometry_report(mesh: &TriMesh, skeleton: &Skeleton) -> GeometryReport {
             }
         }
     }
+    let diagonal = mesh.bbox_diagonal().max(f64::MIN_POSITIVE);
     GeometryReport {
         polyline_points: points.len(),
         polyline_points_inside: wp.iter().filter(|&&x| x > 0.5).count(),
@@ -110,8 +94,8 @@ pub fn geometry_report(mesh: &TriMesh, skeleton: &Skeleton) -> GeometryReport {
         } else {
             turning / turns as f64
         },
-        mean_spacing: total / segments.max(1) as f64 / diagonal(mesh).max(f64::MIN_POSITIVE),
-        max_spacing: longest / diagonal(mesh).max(f64::MIN_POSITIVE),
+        mean_spacing: total / segments.max(1) as f64 / diagonal,
+        max_spacing: longest / diagonal,
     }
 }
 
@@ -221,15 +205,6 @@ impl<'m> InsideTest<'m> {
 /// Distances along the ray `o + t·d` (t > 0) at which it crosses the surface, ascending
 /// (Möller–Trumbore over every face).
 fn crossings(mesh: &TriMesh, o: [f64; 3], d: [f64; 3]) -> Vec<f64> {
-    let sub = |u: [f64; 3], v: [f64; 3]| [u[0] - v[0], u[1] - v[1], u[2] - v[2]];
-    let dot = |u: [f64; 3], v: [f64; 3]| u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
-    let cross = |u: [f64; 3], v: [f64; 3]| {
-        [
-            u[1] * v[2] - u[2] * v[1],
-            u[2] * v[0] - u[0] * v[2],
-            u[0] * v[1] - u[1] * v[0],
-        ]
-    };
     let mut ts: Vec<f64> = mesh
         .faces
         .iter()
@@ -260,7 +235,7 @@ fn crossings(mesh: &TriMesh, o: [f64; 3], d: [f64; 3]) -> Vec<f64> {
 pub(super) fn nearest_vertex(mesh: &TriMesh, p: [f64; 3]) -> Option<(usize, f64)> {
     mesh.positions
         .iter()
-        .map(|a| norm([a[0] - p[0], a[1] - p[1], a[2] - p[2]]))
+        .map(|&a| norm(sub(a, p)))
         .enumerate()
         .min_by(|a, b| a.1.total_cmp(&b.1))
 }
@@ -276,35 +251,6 @@ pub(super) fn depth_along(mesh: &TriMesh, p: [f64; 3], d: [f64; 3]) -> Option<f6
     // Skip the surface the ray starts on.
     let skip = 1e-9 * (1.0 + norm(p));
     crossings(mesh, p, d).into_iter().find(|&t| t > skip)
-}
-
-/// Area-weighted vertex normals (outwards for an outward-oriented mesh).
-pub(super) fn vertex_normals(mesh: &TriMesh) -> Vec<[f64; 3]> {
-    let mut n = vec![[0.0; 3]; mesh.num_vertices()];
-    for f in &mesh.faces {
-        let [a, b, c] = f.map(|v| mesh.positions[v as usize]);
-        let (u, v) = (
-            [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
-            [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
-        );
-        let w = [
-            u[1] * v[2] - u[2] * v[1],
-            u[2] * v[0] - u[0] * v[2],
-            u[0] * v[1] - u[1] * v[0],
-        ];
-        for &i in f {
-            for d in 0..3 {
-                n[i as usize][d] += w[d];
-            }
-        }
-    }
-    for v in &mut n {
-        let l = norm(*v);
-        if l > 0.0 {
-            *v = v.map(|x| x / l);
-        }
-    }
-    n
 }
 
 /// Smooths a polyline (ends fixed) with a few passes of the [1 2 1]/4 filter, keeping every
@@ -333,10 +279,7 @@ pub(super) fn resample(points: &[[f64; 3]], spacing: f64) -> Vec<[f64; 3]> {
     if points.len() < 2 {
         return points.to_vec();
     }
-    let lengths: Vec<f64> = points
-        .windows(2)
-        .map(|w| norm([w[1][0] - w[0][0], w[1][1] - w[0][1], w[1][2] - w[0][2]]))
-        .collect();
+    let lengths: Vec<f64> = points.windows(2).map(|w| norm(sub(w[1], w[0]))).collect();
     let total: f64 = lengths.iter().sum();
     let steps = (total / spacing).round().max(1.0) as usize;
     let step = total / steps as f64;

@@ -649,9 +649,9 @@ fn assemble(
 ) -> Skeleton {
     let refined = geometry == Geometry::Inside;
     let inside_test = refined.then(|| geometry::InsideTest::new(mesh));
-    let spacing = 0.01 * geometry::diagonal(mesh);
+    let spacing = 0.01 * mesh.bbox_diagonal();
     let normals = if refined {
-        geometry::vertex_normals(mesh)
+        mesh.vertex_normals()
     } else {
         Vec::new()
     };
@@ -805,7 +805,7 @@ fn assemble(
                     // As many level sets as the region's length needs for one every spacing.
                     let length: f64 = out
                         .windows(2)
-                        .map(|w| geometry::norm([0, 1, 2].map(|d| w[1].1[d] - w[0].1[d])))
+                        .map(|w| crate::mesh::norm([0, 1, 2].map(|d| w[1].1[d] - w[0].1[d])))
                         .sum();
                     let dense = ((length / spacing).ceil() as usize + 1).clamp(count, 400);
                     if dense > out.len() {
@@ -874,7 +874,7 @@ fn assemble(
             if it.clearly_inside(tip, 1e-4 * spacing) {
                 continue;
             }
-            let gap = geometry::norm([0, 1, 2].map(|d| prev[d] - tip[d]));
+            let gap = crate::mesh::norm([0, 1, 2].map(|d| prev[d] - tip[d]));
             let mut s = (0.5 * spacing).min(0.5 * gap) / gap.max(f64::MIN_POSITIVE);
             for _ in 0..6 {
                 let q = [0, 1, 2].map(|d| tip[d] + s * (prev[d] - tip[d]));
