@@ -31,6 +31,8 @@ fn main() {
         t: arg("--t").unwrap_or(d.t),
         kappa: arg("--kappa").unwrap_or(d.kappa),
         levels: arg("--levels").map(|l| l as usize).unwrap_or(d.levels),
+        // The labels do not depend on where the skeleton's points go: not placed here.
+        geometry: skeleton::Geometry::Paper,
         ..d
     };
     println!(

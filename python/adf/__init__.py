@@ -461,8 +461,8 @@ def skeleton(
 
     ``kappa`` sets the joint threshold ``ε = κμ``; ``levels`` (default 3) or ``t_min`` (the
     finest t) set the hierarchy. ``geometry="inside"`` (default) puts bone polylines through
-    each level-set cycle's centre about every 1% of the bounding-box diagonal, smoothed and
-    kept inside the surface with the joint centres; ``"paper"`` is §5.5 as written. Returns a
+    level-set centres about every 1% of the bounding-box diagonal, smoothed and kept inside
+    the surface with the joint centres; ``"paper"`` is §5.5 as written. Returns a
     :class:`Skeleton`. Solver options as for :func:`eigen`; open or non-manifold meshes are a
     ``ValueError``.
     """
@@ -487,7 +487,6 @@ def segment(
     kappa: float = 0.05,
     levels: int | None = None,
     t_min: float | None = None,
-    geometry: str = "inside",
     backend: str = "cpu",
     tolerance: float = 1e-8,
     threads: int = 0,
@@ -497,7 +496,8 @@ def segment(
     repair: bool = False,
 ) -> np.ndarray:
     """The segmentation of §5.5: one int64 label per input face, (F,) — the labels
-    ``adf segment --out`` writes. Options as for :func:`skeleton`."""
+    ``adf segment --out`` writes. Options as for :func:`skeleton` (its ``geometry`` does not
+    change the labels, so none is asked for and the skeleton's points are not placed)."""
     return skeleton(
         vertices,
         faces,
@@ -505,7 +505,7 @@ def segment(
         kappa=kappa,
         levels=levels,
         t_min=t_min,
-        geometry=geometry,
+        geometry="paper",
         backend=backend,
         tolerance=tolerance,
         threads=threads,

@@ -151,8 +151,8 @@ pub struct SkeletonArgs {
     /// Finest t (sets the levels: t, t/2, … down to ≥ this).
     #[arg(long, value_parser = parse_scale)]
     pub t_min: Option<f64>,
-    /// inside (polylines through each level-set cycle's centre every 1% of the diagonal,
-    /// smoothed, kept inside the surface with the joint centres) or paper (§5.5 as written).
+    /// inside (polylines through level-set centres every 1% of the diagonal, smoothed, kept
+    /// inside the surface with the joint centres) or paper (§5.5 as written).
     #[arg(long, default_value = "inside")]
     pub geometry: String,
 }

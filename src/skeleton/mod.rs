@@ -67,8 +67,8 @@ pub enum Geometry {
     /// §5.5 as written: joint centres at the joint area's centroid, bone polylines through
     /// the centroids of `samples` level sets per bone.
     Paper,
-    /// Beyond the paper (the default): polylines through the centre of each level-set cycle
-    /// about every 1% of the bounding-box diagonal, smoothed; any point or joint centre that
+    /// Beyond the paper (the default): polylines through level-set centres about every 1% of
+    /// the bounding-box diagonal, smoothed; any point or joint centre that
     /// falls outside the surface (a bent limb, a cup's wall) moved to the middle of the
     /// nearest wall; tips just inside their maximum vertex.
     #[default]
