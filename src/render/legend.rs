@@ -88,8 +88,14 @@ pub fn plain_number(v: f64) -> String {
 enum Key {
     /// A colour bar over `range` (viridis, or blue–white–red when signed).
     Bar { signed: bool, range: (f64, f64) },
-    /// One swatch per segment label (none when they do not fit).
-    Swatches(Vec<u32>),
+    /// One swatch per segment label, `rows` to a column of `column_width` pixels, in
+    /// `columns` columns (0: they do not fit, the title alone).
+    Swatches {
+        labels: Vec<u32>,
+        columns: usize,
+        rows: usize,
+        column_width: f32,
+    },
     /// What the skeleton's colours mean.
     Skeleton,
 }
@@ -108,9 +114,6 @@ pub(super) struct Legend {
     key: Key,
     px: f32,
     pad: f32,
-    columns: usize,
-    rows: usize,
-    column_width: f32,
     margin: u32,
     picture: (u32, u32),
 }
@@ -143,9 +146,6 @@ impl Legend {
             key: Key::Bar { signed, range },
             px,
             pad: px * 0.6,
-            columns: 0,
-            rows: 0,
-            column_width: 0.0,
             margin,
             picture: (w, h),
         }
@@ -174,12 +174,14 @@ impl Legend {
         };
         Legend {
             title,
-            key: Key::Swatches(labels),
+            key: Key::Swatches {
+                labels,
+                columns,
+                rows,
+                column_width,
+            },
             px,
             pad,
-            columns,
-            rows,
-            column_width,
             margin: (margin.ceil() as u32).min(w / 2),
             picture: (w, h),
         }
@@ -199,9 +201,6 @@ impl Legend {
             key: Key::Skeleton,
             px,
             pad,
-            columns: 1,
-            rows: SKELETON_KEY.len(),
-            column_width: 0.0,
             margin: (margin.ceil() as u32).min(w / 2),
             picture: (w, h),
         }
@@ -296,11 +295,16 @@ impl Legend {
                     );
                 }
             }
-            Key::Swatches(labels) => {
+            Key::Swatches {
+                labels,
+                columns,
+                rows,
+                column_width,
+            } => {
                 let row = px * 1.35;
-                for (i, &l) in labels.iter().take(self.columns * self.rows).enumerate() {
-                    let (c, r) = (i / self.rows, i % self.rows);
-                    let x = x0 + c as f32 * self.column_width;
+                for (i, &l) in labels.iter().take(columns * rows).enumerate() {
+                    let (c, r) = (i / rows, i % rows);
+                    let x = x0 + c as f32 * column_width;
                     let y = top + r as f32 * row;
                     let colour = crate::output::segment_colour(l);
                     let s = px.round() as i64;
