@@ -45,25 +45,35 @@ pub fn principal_axes(mesh: &TriMesh) -> ([[f64; 3]; 3], [f64; 3]) {
         axes[k] = DVec3::new(c[0], c[1], c[2]).normalize();
         variances[k] = eig.eigenvalues[i].max(0.0);
     }
-    for (k, axis) in axes.iter_mut().enumerate() {
-        // Third central moment along the axis: vertices 3/60, edge midpoints 8/60, centroid
-        // 27/60 of each face's area (exact for cubics).
-        let mut m3 = 0.0;
-        for f in &mesh.faces {
-            let [a, b, c] = f.map(p);
-            let w = 0.5 * (b - a).cross(c - a).length();
-            if !w.is_finite() || w == 0.0 {
-                continue;
-            }
-            let d = |q: DVec3| (q - mean).dot(*axis).powi(3);
-            m3 += w
-                * (3.0 * (d(a) + d(b) + d(c))
-                    + 8.0 * (d((a + b) / 2.0) + d((b + c) / 2.0) + d((c + a) / 2.0))
-                    + 27.0 * d((a + b + c) / 3.0))
-                / 60.0;
+    // Third central moments along the three axes, in one pass over the faces: vertices
+    // 3/60, edge midpoints 8/60, centroid 27/60 of each face's area (exact for cubics).
+    let mut m3 = [0.0; 3];
+    for f in &mesh.faces {
+        let [a, b, c] = f.map(p);
+        let w = 0.5 * (b - a).cross(c - a).length();
+        if !w.is_finite() || w == 0.0 {
+            continue;
         }
+        let points = [
+            (3.0, a),
+            (3.0, b),
+            (3.0, c),
+            (8.0, (a + b) / 2.0),
+            (8.0, (b + c) / 2.0),
+            (8.0, (c + a) / 2.0),
+            (27.0, (a + b + c) / 3.0),
+        ];
+        for (k, axis) in axes.iter().enumerate() {
+            let cubes: f64 = points
+                .iter()
+                .map(|&(weight, q)| weight * (q - mean).dot(*axis).powi(3))
+                .sum();
+            m3[k] += w * cubes / 60.0;
+        }
+    }
+    for (k, axis) in axes.iter_mut().enumerate() {
         let sigma = variances[k].sqrt();
-        let skew = m3 / area / sigma.powi(3).max(f64::MIN_POSITIVE);
+        let skew = m3[k] / area / sigma.powi(3).max(f64::MIN_POSITIVE);
         let flip = if skew.abs() > 1e-3 {
             skew < 0.0
         } else {
