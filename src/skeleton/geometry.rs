@@ -231,13 +231,14 @@ fn crossings(mesh: &TriMesh, o: [f64; 3], d: [f64; 3]) -> Vec<f64> {
     ts
 }
 
-/// The index of the mesh vertex nearest to `p`, and its distance.
-pub(super) fn nearest_vertex(mesh: &TriMesh, p: [f64; 3]) -> Option<(usize, f64)> {
+/// The index of the mesh vertex nearest to `p`.
+pub(super) fn nearest_vertex(mesh: &TriMesh, p: [f64; 3]) -> Option<usize> {
     mesh.positions
         .iter()
         .map(|&a| norm(sub(a, p)))
         .enumerate()
         .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
 }
 
 /// How far the ray from a surface point `p` along `d` (pointing into the material) runs

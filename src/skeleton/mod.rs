@@ -665,7 +665,7 @@ fn assemble(
         if it.clearly_inside(p, 1e-4 * spacing) {
             return p;
         }
-        let Some((v, _)) = hint
+        let Some(v) = hint
             .and_then(|h| geometry::nearest_vertex(mesh, h))
             .or_else(|| geometry::nearest_vertex(mesh, p))
         else {
