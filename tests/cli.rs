@@ -640,9 +640,10 @@ fn a_killed_run_leaves_the_previous_output_intact() {
         std::thread::sleep(std::time::Duration::from_millis(delay_ms));
         let _ = child.kill();
         let status = child.wait().unwrap();
-        // Either the old file (killed) or the complete new one (finished first).
+        // Either the old file (killed) or the complete new one (finished first, or killed
+        // between its rename and its exit).
         let (shape, _) = adf::output::read_npy(&evecs).expect("evecs.npy is never truncated");
-        if status.success() {
+        if status.success() || shape == vec![40962, 100] {
             assert_eq!(shape, vec![40962, 100]);
             break;
         }
