@@ -35,6 +35,12 @@ fn main() {
         geometry: skeleton::Geometry::Paper,
         ..d
     };
+    // The paper's segmentation (§5.3–5.5 as written) from the same eigenpairs, side by side.
+    let paper = SkeletonOptions {
+        limb_ends: skeleton::LimbEnds::Paper,
+        cuts: skeleton::Cuts::Paper,
+        ..options.clone()
+    };
     println!(
         "parameters: t = {}, kappa = {}, levels = {}, delta = {}, lumped mass, cpu backend",
         options.t,
@@ -42,7 +48,7 @@ fn main() {
         options.levels,
         AdfOptions::default().delta
     );
-    let mut by_cat: BTreeMap<String, Vec<Scores>> = BTreeMap::new();
+    let mut by_cat: BTreeMap<String, Vec<(Scores, Scores)>> = BTreeMap::new();
     let mut all = Vec::new();
     let mut seconds = Vec::new();
     for line in categories.lines().skip(1) {
@@ -59,59 +65,66 @@ fn main() {
             &Default::default(),
             &Progress::hidden(),
         );
-        let analysis = match result {
-            Ok((_, a)) => a,
+        let (spectra, analysis) = match result {
+            Ok(x) => x,
             Err(e) => {
                 println!("{id:>4} {cat:<12} failed: {e}");
                 continue;
             }
         };
         seconds.push(t.elapsed().as_secs_f64());
+        let as_paper =
+            skeleton::skeletonize_spectra(&mesh, &spectra, &paper, &AdfOptions::default())
+                .expect("the paper's segmentation");
         let mut scores = Vec::new();
         let mut refs: Vec<_> = std::fs::read_dir(psb.join(format!("seg/{id}")))
             .unwrap()
             .filter_map(|e| e.ok().map(|e| e.path()))
             .collect();
         refs.sort();
+        let mut paper_scores = Vec::new();
         for r in refs {
             let truth = adf::output::read_seg(&r).expect("seg");
             scores.push(compare(&analysis.face_labels, &truth).expect("compare"));
+            paper_scores.push(compare(&as_paper.face_labels, &truth).expect("compare"));
         }
-        let m = Scores::mean(&scores);
+        let (m, p) = (Scores::mean(&scores), Scores::mean(&paper_scores));
         println!(
-            "{id:>4} {cat:<12} segments {:>3}  RI err {:.3}  HD {:.3}  GCE {:.3}  LCE {:.3}  ({} refs)",
+            "{id:>4} {cat:<12} segments {:>3}  RI err {:.3}  HD {:.3}  GCE {:.3}  LCE {:.3}  | paper: segments {:>3}  RI err {:.3}  ({} refs)",
             analysis.segments,
             m.rand_index_error,
             m.hamming,
             m.gce,
             m.lce,
+            as_paper.segments,
+            p.rand_index_error,
             scores.len()
         );
-        by_cat.entry(cat.to_string()).or_default().push(m);
-        all.push(m);
+        by_cat.entry(cat.to_string()).or_default().push((m, p));
+        all.push((m, p));
     }
-    println!("\ncategory      models  RI err     HD    GCE    LCE");
-    for (cat, s) in &by_cat {
-        let m = Scores::mean(s);
+    let row = |name: &str, s: &[(Scores, Scores)]| {
+        let m = Scores::mean(&s.iter().map(|x| x.0).collect::<Vec<_>>());
+        let p = Scores::mean(&s.iter().map(|x| x.1).collect::<Vec<_>>());
         println!(
-            "{cat:<12} {:>7}  {:.3}  {:.3}  {:.3}  {:.3}",
+            "{name:<12} {:>7}  {:.3}  {:.3}  {:.3}  {:.3} |  {:.3}  {:.3}  {:.3}  {:.3}",
             s.len(),
             m.rand_index_error,
             m.hamming,
             m.gce,
-            m.lce
+            m.lce,
+            p.rand_index_error,
+            p.hamming,
+            p.gce,
+            p.lce
         );
+    };
+    println!("\n                     default (profile cuts, tipped limb ends) | paper (§5.3–5.5)");
+    println!("category      models  RI err     HD    GCE    LCE | RI err     HD    GCE    LCE");
+    for (cat, s) in &by_cat {
+        row(cat, s);
     }
-    let m = Scores::mean(&all);
-    println!(
-        "{:<12} {:>7}  {:.3}  {:.3}  {:.3}  {:.3}",
-        "MEAN",
-        all.len(),
-        m.rand_index_error,
-        m.hamming,
-        m.gce,
-        m.lce
-    );
+    row("MEAN", &all);
     seconds.sort_by(f64::total_cmp);
     println!(
         "time per model: median {:.2} s, total {:.1} s",

@@ -96,15 +96,20 @@ pub fn parse_components(s: &str) -> Result<Components> {
 
 /// Skeleton options from the front ends' parameters: coarsest `t`, `kappa`, the levels
 /// either given or implied by a finest `t_min` (t, t/2, … down to ≥ t_min), and the
-/// geometry (`inside` or `paper`).
+/// geometry (`inside` or `paper`), the limb ends (`tip` or `paper`) and the cuts (`profile`
+/// or `paper`).
 pub fn skeleton_options(
     t: f64,
     kappa: f64,
     levels: Option<usize>,
     t_min: Option<f64>,
     geometry: &str,
+    limb_ends: &str,
+    cuts: &str,
 ) -> Result<SkeletonOptions> {
     let geometry = skeleton::Geometry::parse(geometry)?;
+    let limb_ends = skeleton::LimbEnds::parse(limb_ends)?;
+    let cuts = skeleton::Cuts::parse(cuts)?;
     if !(t > 0.0 && t.is_finite()) {
         return Err(Error::InvalidRequest(format!(
             "-t must be positive, got {t}"
@@ -137,6 +142,8 @@ pub fn skeleton_options(
         kappa,
         levels,
         geometry,
+        limb_ends,
+        cuts,
         ..Default::default()
     })
 }

@@ -8,7 +8,7 @@ use adf::eigen::Backend;
 use adf::evaluate::compare;
 use adf::mesh::{self, TriMesh};
 use adf::progress::Progress;
-use adf::skeleton::{self, Analysis, NodeKind, SkeletonOptions};
+use adf::skeleton::{self, Analysis, LimbEnds, NodeKind, SkeletonOptions};
 
 fn analyse(mesh: &TriMesh, options: &SkeletonOptions) -> Analysis {
     let (_, a) = skeleton::skeletonize_mesh(
@@ -125,112 +125,129 @@ fn refinement_never_loses_a_coarse_node() {
             [0.0, 0.0, -1.0],
         ]),
     ] {
-        let coarse = analyse(
-            &m,
-            &SkeletonOptions {
-                levels: 1,
-                ..Default::default()
-            },
-        );
-        let fine = analyse(
-            &m,
-            &SkeletonOptions {
-                levels: 4,
-                ..Default::default()
-            },
-        );
-        assert!(fine.skeleton.bones.len() >= coarse.skeleton.bones.len());
-        for n in &coarse.skeleton.nodes {
-            let survives = fine
+        for limb_ends in [LimbEnds::Paper, LimbEnds::Tip] {
+            let coarse = analyse(
+                &m,
+                &SkeletonOptions {
+                    levels: 1,
+                    limb_ends,
+                    ..Default::default()
+                },
+            );
+            let fine = analyse(
+                &m,
+                &SkeletonOptions {
+                    levels: 4,
+                    limb_ends,
+                    ..Default::default()
+                },
+            );
+            assert!(fine.skeleton.bones.len() >= coarse.skeleton.bones.len());
+            for n in &coarse.skeleton.nodes {
+                let survives = fine
+                    .skeleton
+                    .nodes
+                    .iter()
+                    .any(|f| f.vertices.iter().any(|v| n.vertices.contains(v)))
+                    || ((n.kind == NodeKind::Joint || limb_ends == LimbEnds::Tip)
+                        && fine
+                            .skeleton
+                            .bones
+                            .iter()
+                            .any(|b| b.vertices.iter().any(|v| n.vertices.contains(v))));
+                assert!(
+                    survives,
+                    "{}: coarse {:?} node {} lost",
+                    m.name, n.kind, n.id
+                );
+            }
+            // Tips stay tips (§5.4). A limb end tipped at a coarse level may instead be refined
+            // into a joint with finer bones (a hand into fingers): it lies in those, as above.
+            if limb_ends == LimbEnds::Tip {
+                continue;
+            }
+            for n in coarse
                 .skeleton
                 .nodes
                 .iter()
-                .any(|f| f.vertices.iter().any(|v| n.vertices.contains(v)))
-                || (n.kind == NodeKind::Joint
-                    && fine
-                        .skeleton
-                        .bones
+                .filter(|n| n.kind == NodeKind::Tip)
+            {
+                assert!(
+                    fine.skeleton
+                        .nodes
                         .iter()
-                        .any(|b| b.vertices.iter().any(|v| n.vertices.contains(v))));
-            assert!(
-                survives,
-                "{}: coarse {:?} node {} lost",
-                m.name, n.kind, n.id
-            );
-        }
-        // Tips stay tips.
-        for n in coarse
-            .skeleton
-            .nodes
-            .iter()
-            .filter(|n| n.kind == NodeKind::Tip)
-        {
-            assert!(
-                fine.skeleton
-                    .nodes
-                    .iter()
-                    .any(|f| f.kind == NodeKind::Tip && f.vertices == n.vertices),
-                "{}: tip at vertex {:?} lost",
-                m.name,
-                n.vertices
-            );
+                        .any(|f| f.kind == NodeKind::Tip && f.vertices == n.vertices),
+                    "{}: tip at vertex {:?} lost",
+                    m.name,
+                    n.vertices
+                );
+            }
         }
     }
 }
 
+/// The parts of a reference segmentation that hold each tip of a skeleton, sorted: which
+/// limb ends are tips (vertex i of every pose is vertex i of the reference).
+fn tip_parts(a: &Analysis, vertex_part: &[u32]) -> Vec<u32> {
+    let mut parts: Vec<u32> = a
+        .skeleton
+        .nodes
+        .iter()
+        .filter(|n| n.kind == NodeKind::Tip)
+        .map(|n| vertex_part[n.vertices[0] as usize])
+        .collect();
+    parts.sort();
+    parts
+}
+
+/// Skeleton shape of every pose: (nodes, bones, tips), and which parts hold the tips.
+fn pose_structures(
+    poses: &[TriMesh],
+    reference: &TriMesh,
+) -> Vec<((usize, usize, usize), Vec<u32>)> {
+    let r = analyse(reference, &SkeletonOptions::default());
+    let mut vertex_part = vec![0u32; reference.num_vertices()];
+    for (f, face) in reference.faces.iter().enumerate() {
+        for &v in face {
+            vertex_part[v as usize] = r.face_labels[f];
+        }
+    }
+    poses
+        .iter()
+        .map(|m| {
+            let a = analyse(m, &SkeletonOptions::default());
+            let s = &a.skeleton;
+            assert_eq!(s.loops(), 0, "a genus-0 shape has a tree skeleton");
+            let key = (s.nodes.len(), s.bones.len(), s.count(NodeKind::Tip));
+            let parts = tip_parts(&a, &vertex_part);
+            eprintln!(
+                "{}: nodes {}, bones {}, tips {} in parts {parts:?}, segments {}",
+                m.name, key.0, key.1, key.2, a.segments
+            );
+            (key, parts)
+        })
+        .collect()
+}
+
 #[test]
-fn lion_poses_structure() {
+fn lion_poses_give_one_skeleton() {
     let dir = common::shared_mesh("poses/lion");
-    let mut files: Vec<_> = std::fs::read_dir(dir)
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())
         .collect();
     files.sort();
     assert_eq!(files.len(), 10);
-    let mut structures = Vec::new();
-    for f in &files {
-        let m = mesh::load(f).unwrap();
-        let a = analyse(&m, &SkeletonOptions::default());
-        let s = &a.skeleton;
-        assert_eq!(s.loops(), 0, "a genus-0 lion has a tree skeleton");
-        let key = (
-            s.count(NodeKind::Joint) + s.count(NodeKind::Improvement),
-            s.count(NodeKind::Tip),
-            s.bones.len(),
-        );
-        eprintln!(
-            "{}: joints+improvement {}, tips {}, bones {}, segments {}",
-            f.file_name().unwrap().to_string_lossy(),
-            key.0,
-            key.1,
-            key.2,
-            a.segments
-        );
-        structures.push(key);
-    }
-    // Structure = (nodes, bones) of the skeleton graph; the finer one also tells tips from
-    // improvement joints, which depends on a threshold and so on the pose.
-    let shapes: Vec<(usize, usize)> = structures.iter().map(|k| (k.0 + k.1, k.2)).collect();
-    let share = |v: &[(usize, usize)]| {
-        v.iter()
-            .map(|k| v.iter().filter(|x| *x == k).count())
-            .max()
-            .unwrap()
-    };
-    let detailed: Vec<(usize, usize)> = structures.iter().map(|k| (k.0 * 100 + k.1, k.2)).collect();
-    let (by_shape, by_kind) = (share(&shapes), share(&detailed));
-    eprintln!(
-        "{by_shape} of 10 poses share the majority (nodes, bones); {by_kind} of 10 also the tip count"
+    let poses: Vec<TriMesh> = files.iter().map(|f| mesh::load(f).unwrap()).collect();
+    let reference = mesh::load(dir.join("lion_ref.obj")).unwrap();
+    let found = pose_structures(&poses, &reference);
+    // The same (nodes, bones, tips) in all ten poses, and the tips at the same limb ends.
+    let same = found.iter().filter(|x| **x == found[0]).count();
+    assert_eq!(
+        same, 10,
+        "only {same} of 10 poses share the first one's skeleton"
     );
-    // Measured 8 of 10 and 4 of 10 with the defaults (the goal is 10): regression guards.
-    assert!(
-        by_shape >= 8,
-        "only {by_shape} of 10 poses share the skeleton's shape"
-    );
-    assert!(
-        by_kind >= 4,
-        "only {by_kind} of 10 poses share the detailed structure"
-    );
+    assert_eq!(found[0].0.2, 6, "four paws, head and tail are tips");
 }
 
 #[test]
@@ -256,4 +273,205 @@ fn metrics_on_known_cases() {
     let u = compare(&[0, 0, 1, 1, 2, 2, 2], &[0, 1, 1, 1, 2, 2, 0]).unwrap();
     assert!(u.lce <= u.gce && u.gce > 0.0);
     assert!(compare(&[0, 1], &[0, 1, 2]).is_err());
+}
+
+/// Rotates `p` about the axis through `pivot` along unit `axis` by `angle`.
+fn rotate_about(p: [f64; 3], pivot: [f64; 3], axis: [f64; 3], angle: f64) -> [f64; 3] {
+    let v = [0, 1, 2].map(|d| p[d] - pivot[d]);
+    let (c, s) = (angle.cos(), angle.sin());
+    let dot = v[0] * axis[0] + v[1] * axis[1] + v[2] * axis[2];
+    let cross = [
+        axis[1] * v[2] - axis[2] * v[1],
+        axis[2] * v[0] - axis[0] * v[2],
+        axis[0] * v[1] - axis[1] * v[0],
+    ];
+    [0, 1, 2].map(|d| pivot[d] + v[d] * c + cross[d] * s + axis[d] * dot * (1.0 - c))
+}
+
+#[test]
+fn a_generated_creature_gives_one_skeleton_in_every_pose() {
+    // Four legs and a head on a body: bumps on a sphere. A pose bends every limb about its
+    // base: vertices beyond the base turn rigidly, those across the base by a smooth blend
+    // (skinning), so each pose is nearly isometric to the rest pose, as real poses are.
+    let s = 0.5f64.sqrt();
+    let limbs = [
+        [s, 0.0, -s],
+        [-s, 0.0, -s],
+        [0.0, s, -s],
+        [0.0, -s, -s],
+        [0.0, 0.0, 1.0],
+    ];
+    // Each limb ends in three toes: small bumps around its end, so its top holds several
+    // maxima (as paws and hands do) and which of them a scale resolves varies with the pose.
+    let mut rest = bumpy(&limbs);
+    for (p, q) in rest.positions.iter_mut().zip(&mesh::icosphere(5).positions) {
+        let mut toes = 0.0;
+        for d in &limbs {
+            let u = if d[2].abs() > 0.9 {
+                [1.0, 0.0, 0.0]
+            } else {
+                [0.0, 0.0, 1.0]
+            };
+            let w = [
+                d[1] * u[2] - d[2] * u[1],
+                d[2] * u[0] - d[0] * u[2],
+                d[0] * u[1] - d[1] * u[0],
+            ];
+            for k in 0..3 {
+                let a = 2.0 * std::f64::consts::PI * k as f64 / 3.0;
+                let e = [0, 1, 2].map(|i| d[i] + 0.25 * (a.cos() * u[i] + a.sin() * w[i]));
+                let l = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+                let c = (q[0] * e[0] + q[1] * e[1] + q[2] * e[2]) / l;
+                toes += 0.5 * ((c - 1.0) * 60.0).exp();
+            }
+        }
+        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        *p = p.map(|x| x * (r + toes) / r);
+    }
+    let part: Vec<u32> = mesh::icosphere(5)
+        .positions
+        .iter()
+        .map(|p| {
+            limbs
+                .iter()
+                .position(|d| p[0] * d[0] + p[1] * d[1] + p[2] * d[2] > 0.9)
+                .map_or(0, |k| k as u32 + 1)
+        })
+        .collect();
+    let pose = |angles: [f64; 5]| -> TriMesh {
+        let mut m = rest.clone();
+        for (k, d) in limbs.iter().enumerate() {
+            // Any axis across the limb; the base is where the bump leaves the body.
+            let axis = if d[2].abs() > 0.9 {
+                [1.0, 0.0, 0.0]
+            } else {
+                let a = [-d[1], d[0], 0.0];
+                let l = (a[0] * a[0] + a[1] * a[1]).sqrt();
+                [a[0] / l, a[1] / l, 0.0]
+            };
+            let pivot = d.map(|x| 1.2 * x);
+            for p in &mut m.positions {
+                let along = p[0] * d[0] + p[1] * d[1] + p[2] * d[2];
+                let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+                if along < 0.8 * r {
+                    continue;
+                }
+                let x = ((along - 1.1) / 0.4).clamp(0.0, 1.0);
+                let w = x * x * (3.0 - 2.0 * x);
+                *p = rotate_about(*p, pivot, axis, w * angles[k]);
+            }
+        }
+        m
+    };
+    let poses: Vec<TriMesh> = [
+        [0.0; 5],
+        [0.5, -0.5, 0.3, -0.3, 0.6],
+        [-0.6, 0.6, -0.4, 0.5, -0.5],
+        [0.7, 0.2, -0.6, 0.0, 0.3],
+        [-0.3, -0.7, 0.6, 0.6, -0.7],
+        [0.4, 0.4, 0.4, 0.4, 0.4],
+    ]
+    .into_iter()
+    .map(pose)
+    .collect();
+    let found: Vec<_> = poses
+        .iter()
+        .map(|m| {
+            let a = analyse(m, &SkeletonOptions::default());
+            let sk = &a.skeleton;
+            assert_eq!(sk.loops(), 0);
+            let key = (sk.nodes.len(), sk.bones.len(), sk.count(NodeKind::Tip));
+            let parts = tip_parts(&a, &part);
+            eprintln!(
+                "pose: nodes {}, bones {}, tips {} in parts {parts:?}",
+                key.0, key.1, key.2
+            );
+            (key, parts)
+        })
+        .collect();
+    assert_eq!(
+        found[0].1,
+        vec![1, 2, 3, 4, 5],
+        "a tip at the end of every limb"
+    );
+    for (i, f) in found.iter().enumerate() {
+        assert_eq!(f, &found[0], "pose {i} differs from the rest pose");
+    }
+}
+
+/// A 3:1:1 ellipsoid whose cross-section radius is scaled by `profile(x)`.
+fn spindle(profile: impl Fn(f64) -> f64) -> TriMesh {
+    let mut m = mesh::icosphere(5);
+    for p in &mut m.positions {
+        let x = 3.0 * p[0];
+        let s = profile(x);
+        *p = [x, p[1] * s, p[2] * s];
+    }
+    m
+}
+
+/// The labels of the faces whose centroid has x below `a` and above `b`.
+fn labels_beyond(m: &TriMesh, labels: &[u32], a: f64, b: f64) -> (Vec<u32>, Vec<u32>) {
+    let (mut low, mut high) = (Vec::new(), Vec::new());
+    for (f, face) in m.faces.iter().enumerate() {
+        let x = face
+            .iter()
+            .map(|&v| m.positions[v as usize][0])
+            .sum::<f64>()
+            / 3.0;
+        if x < a {
+            low.push(labels[f]);
+        } else if x > b {
+            high.push(labels[f]);
+        }
+    }
+    for v in [&mut low, &mut high] {
+        v.sort();
+        v.dedup();
+    }
+    (low, high)
+}
+
+#[test]
+fn segments_end_at_a_neck_and_a_step_but_not_on_a_plain_spindle() {
+    let paper = SkeletonOptions {
+        cuts: skeleton::Cuts::Paper,
+        ..Default::default()
+    };
+    // No neck, no cut: one bone, one segment, with either method.
+    let plain = spindle(|_| 1.0);
+    assert_eq!(analyse(&plain, &SkeletonOptions::default()).segments, 1);
+    assert_eq!(analyse(&plain, &paper).segments, 1);
+    // A neck at x = 1.5 (half the radius) and, separately, a step at x = 1.2 (the end
+    // beyond it half as thick): the parts on either side are different segments, cut near
+    // the neck (the step's inner corner), where the paper's method keeps one segment.
+    let shapes: [(TriMesh, f64, f64); 2] = [
+        (
+            spindle(|x| 1.0 - 0.5 * (-((x - 1.5) / 0.35).powi(2)).exp()),
+            1.1,
+            1.9,
+        ),
+        (
+            spindle(|x| 1.0 - 0.25 * (1.0 + ((x - 1.2) / 0.08).tanh())),
+            0.8,
+            1.7,
+        ),
+    ];
+    for (m, a, b) in &shapes {
+        let ours = analyse(m, &SkeletonOptions::default());
+        let (low, high) = labels_beyond(m, &ours.face_labels, *a, *b);
+        eprintln!(
+            "segments {}: labels below x = {a}: {low:?}, above x = {b}: {high:?}",
+            ours.segments
+        );
+        assert!(
+            low.iter().all(|l| !high.contains(l)),
+            "a segment spans the neck/step: {low:?} vs {high:?}"
+        );
+        assert_eq!(
+            analyse(m, &paper).segments,
+            1,
+            "the paper's method: one bone"
+        );
+    }
 }

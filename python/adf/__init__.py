@@ -405,9 +405,11 @@ class Skeleton:
         return self._json
 
 
-def _skeleton(v: np.ndarray, f: np.ndarray, t, kappa, levels, t_min, geometry, opts) -> Skeleton:
+def _skeleton(
+    v: np.ndarray, f: np.ndarray, t, kappa, levels, t_min, geometry, limb_ends, cuts, opts
+) -> Skeleton:
     text, vertex_labels, face_labels, details = _adf.skeleton(
-        v, f, t, kappa, levels, t_min, geometry, opts
+        v, f, t, kappa, levels, t_min, geometry, limb_ends, cuts, opts
     )
     s = json.loads(text)
     return Skeleton(
@@ -449,6 +451,8 @@ def skeleton(
     levels: int | None = None,
     t_min: float | None = None,
     geometry: str = "inside",
+    limb_ends: str = "tip",
+    cuts: str = "profile",
     backend: str = "cpu",
     tolerance: float = 1e-8,
     threads: int = 0,
@@ -462,7 +466,12 @@ def skeleton(
     ``kappa`` sets the joint threshold ``ε = κμ``; ``levels`` (default 3) or ``t_min`` (the
     finest t) set the hierarchy. ``geometry="inside"`` (default) puts bone polylines through
     level-set centres about every 1% of the bounding-box diagonal, smoothed and kept inside
-    the surface with the joint centres; ``"paper"`` is §5.5 as written. Returns a
+    the surface with the joint centres; ``"paper"`` is §5.5 as written.
+    ``limb_ends="tip"`` (default) makes an improvement joint that ends a single bone (a
+    protrusion whose top holds several maxima) that bone's tip; ``"paper"`` keeps it an
+    improvement joint (§5.3). ``cuts="profile"`` (default) also ends segments where a bone's
+    cross-section bends inward (a neck, the inner corner of a step); ``"paper"`` keeps a
+    bone one segment (§5.5). Returns a
     :class:`Skeleton`. Solver options as for :func:`eigen`; open or non-manifold meshes are a
     ``ValueError``.
     """
@@ -476,7 +485,7 @@ def skeleton(
         components=components,
         repair=bool(repair),
     )
-    return _skeleton(v, f, float(t), float(kappa), levels, t_min, geometry, opts)
+    return _skeleton(v, f, float(t), float(kappa), levels, t_min, geometry, limb_ends, cuts, opts)
 
 
 def segment(
@@ -487,6 +496,7 @@ def segment(
     kappa: float = 0.05,
     levels: int | None = None,
     t_min: float | None = None,
+    cuts: str = "profile",
     backend: str = "cpu",
     tolerance: float = 1e-8,
     threads: int = 0,
@@ -496,8 +506,9 @@ def segment(
     repair: bool = False,
 ) -> np.ndarray:
     """The segmentation of §5.5: one int64 label per input face, (F,) — the labels
-    ``adf segment --out`` writes. Options as for :func:`skeleton` (its ``geometry`` does not
-    change the labels, so none is asked for and the skeleton's points are not placed)."""
+    ``adf segment --out`` writes. Options as for :func:`skeleton` (its ``geometry`` and
+    ``limb_ends`` do not change the labels, so they are not asked for and the skeleton's
+    points are not placed)."""
     return skeleton(
         vertices,
         faces,
@@ -506,6 +517,7 @@ def segment(
         levels=levels,
         t_min=t_min,
         geometry="paper",
+        cuts=cuts,
         backend=backend,
         tolerance=tolerance,
         threads=threads,

@@ -47,6 +47,8 @@ def skeleton(
     levels: int | None,
     t_min: float | None,
     geometry: str,
+    limb_ends: str,
+    cuts: str,
     options: dict[str, Any],
 ) -> tuple[str, npt.NDArray[np.int64], npt.NDArray[np.int64], str]: ...
 def evaluate(labels_ours: npt.NDArray[np.int64], labels_truth: npt.NDArray[np.int64]) -> str: ...

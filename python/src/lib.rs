@@ -452,6 +452,8 @@ fn skeleton<'py>(
     levels: Option<usize>,
     t_min: Option<f64>,
     geometry: &str,
+    limb_ends: &str,
+    cuts: &str,
     options: &Bound<'py, PyDict>,
 ) -> PyResult<(
     String,
@@ -462,7 +464,8 @@ fn skeleton<'py>(
     let m = mesh(vertices, faces)?;
     let s = settings(options)?;
     let skeleton_options =
-        pipeline::skeleton_options(t, kappa, levels, t_min, geometry).map_err(to_py_err)?;
+        pipeline::skeleton_options(t, kappa, levels, t_min, geometry, limb_ends, cuts)
+            .map_err(to_py_err)?;
     let (skel, vertex_labels, face_labels, summary) = run_released(py, |progress| {
         let p = pipeline::prepare(&m, &s)?;
         let r = pipeline::skeleton(&p, &skeleton_options, &s, progress)?;

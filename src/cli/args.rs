@@ -155,11 +155,27 @@ pub struct SkeletonArgs {
     /// inside the surface with the joint centres) or paper (§5.5 as written).
     #[arg(long, default_value = "inside")]
     pub geometry: String,
+    /// tip (an improvement joint that ends a single bone — a protrusion whose top holds
+    /// several maxima — is that bone's tip) or paper (it stays an improvement joint, §5.3).
+    #[arg(long, default_value = "tip")]
+    pub limb_ends: String,
+    /// profile (segments also end where a bone's cross-section bends inward: a neck, the
+    /// inner corner of a step) or paper (a bone is one segment, §5.5).
+    #[arg(long, default_value = "profile")]
+    pub cuts: String,
 }
 
 impl SkeletonArgs {
     pub fn options(&self) -> Result<SkeletonOptions> {
-        pipeline::skeleton_options(self.t, self.kappa, self.levels, self.t_min, &self.geometry)
+        pipeline::skeleton_options(
+            self.t,
+            self.kappa,
+            self.levels,
+            self.t_min,
+            &self.geometry,
+            &self.limb_ends,
+            &self.cuts,
+        )
     }
 }
 

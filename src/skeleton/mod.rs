@@ -58,6 +58,67 @@ pub struct SkeletonOptions {
     pub samples: usize,
     /// How bone polylines and joint centres are placed.
     pub geometry: Geometry,
+    /// What a protrusion's top with several maxima becomes.
+    pub limb_ends: LimbEnds,
+    /// Where segments end besides the skeleton's joints.
+    pub cuts: Cuts,
+}
+
+/// A cut where a bone's profile radius falls this fraction below the mean of the radii one
+/// radius before and after it (see [`Cuts::Profile`]).
+pub const PROFILE_DEPTH: f64 = 0.15;
+
+/// Where segments end besides the skeleton's joints.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Cuts {
+    /// §5.5 as written: a bone (with the joints the paper merges into it) is one segment.
+    Paper,
+    /// Beyond the paper (the default): a bone is also cut along the level set where its
+    /// cross-section profile bends inward — a neck, the inner corner of a step (see
+    /// [`PROFILE_DEPTH`]).
+    #[default]
+    Profile,
+}
+
+impl Cuts {
+    /// `profile` or `paper`.
+    pub fn parse(s: &str) -> Result<Cuts> {
+        match s {
+            "profile" => Ok(Cuts::Profile),
+            "paper" => Ok(Cuts::Paper),
+            other => Err(Error::InvalidRequest(format!(
+                "--cuts must be profile or paper; got {other:?}"
+            ))),
+        }
+    }
+}
+
+/// The end of a bone that climbs into an improvement joint and stops there.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LimbEnds {
+    /// §5.3 as written: an improvement joint (detail the scale missed), unless refinement
+    /// grafts a finer bone onto it.
+    Paper,
+    /// Beyond the paper (the default): after refinement, an improvement joint that only the
+    /// bone into it reaches is that bone's tip, at its highest vertex — so a limb end is a
+    /// tip whether its top holds one maximum or several, which varies with the pose.
+    #[default]
+    Tip,
+}
+
+impl LimbEnds {
+    /// `tip` or `paper`.
+    pub fn parse(s: &str) -> Result<LimbEnds> {
+        match s {
+            "tip" => Ok(LimbEnds::Tip),
+            "paper" => Ok(LimbEnds::Paper),
+            other => Err(Error::InvalidRequest(format!(
+                "--limb-ends must be tip or paper; got {other:?}"
+            ))),
+        }
+    }
 }
 
 /// Placement of the skeleton's points.
@@ -96,6 +157,8 @@ impl Default for SkeletonOptions {
             levels: 3,
             samples: 8,
             geometry: Geometry::Inside,
+            limb_ends: LimbEnds::Tip,
+            cuts: Cuts::Profile,
         }
     }
 }
@@ -209,6 +272,9 @@ struct Bone {
     level: usize,
     /// Its arc in that level's Reeb graph.
     arc: usize,
+    /// The area of the improvement joint it climbed into, when that limb end became its tip
+    /// ([`Structure::tip_limb_ends`]); part of the bone's segment, not of its level sets.
+    top: Vec<u32>,
 }
 
 /// The joints and bones of one or more levels, as ownership of mesh vertices.
@@ -351,6 +417,7 @@ fn level_structure(level: &Level, level_index: usize) -> Structure {
                 ends: [g.nodes[arc.from].vertex, g.nodes[arc.to].vertex],
                 level: level_index,
                 arc: a,
+                top: Vec::new(),
             });
         }
     }
@@ -388,6 +455,128 @@ fn level_structure(level: &Level, level_index: usize) -> Structure {
 }
 
 impl Structure {
+    /// "Neighbouring joint areas are glued together into one joint area" (§5.3): two joints
+    /// whose areas touch on the surface and that one bone joins become one joint, with that
+    /// bone's area (the bone is contracted, so the skeleton keeps its loops). Touching joints
+    /// that no single bone joins stay apart: gluing them would close a path of bones into a
+    /// loop the surface does not have.
+    fn glue_touching_joints(&mut self, adjacency: &(Vec<usize>, Vec<u32>)) {
+        let (offsets, nbrs) = adjacency;
+        loop {
+            let mut touching = std::collections::BTreeSet::new();
+            for (v, o) in self.owner.iter().enumerate() {
+                let Owner::Joint(a) = *o else { continue };
+                for &u in &nbrs[offsets[v]..offsets[v + 1]] {
+                    if let Owner::Joint(c) = self.owner[u as usize] {
+                        if a < c {
+                            touching.insert((a, c));
+                        }
+                    }
+                }
+            }
+            let joins = |b: &Bone, a: usize, c: usize| {
+                (b.from == NodeRef::Joint(a) && b.to == NodeRef::Joint(c))
+                    || (b.from == NodeRef::Joint(c) && b.to == NodeRef::Joint(a))
+            };
+            let Some((a, c, bone)) = touching.into_iter().find_map(|(a, c)| {
+                let between: Vec<usize> = (0..self.bones.len())
+                    .filter(|&b| joins(&self.bones[b], a, c))
+                    .collect();
+                (between.len() == 1).then(|| (a, c, between[0]))
+            }) else {
+                return;
+            };
+            for o in &mut self.owner {
+                *o = match *o {
+                    Owner::Joint(j) if j == c => Owner::Joint(a),
+                    Owner::Joint(j) if j > c => Owner::Joint(j - 1),
+                    Owner::Bone(b) if b == bone => Owner::Joint(a),
+                    Owner::Bone(b) if b > bone => Owner::Bone(b - 1),
+                    other => other,
+                };
+            }
+            self.joints[a].improvement |= self.joints[c].improvement;
+            self.joints.remove(c);
+            self.bones.remove(bone);
+            let a = if a > c { a - 1 } else { a };
+            for b in &mut self.bones {
+                for r in [&mut b.from, &mut b.to] {
+                    if let NodeRef::Joint(j) = *r {
+                        *r = NodeRef::Joint(if j == c {
+                            a
+                        } else if j > c {
+                            j - 1
+                        } else {
+                            j
+                        });
+                    }
+                }
+            }
+        }
+    }
+
+    /// Beyond the paper ([`LimbEnds::Tip`]): an improvement joint that is the upper end of
+    /// exactly one bone is the top of a protrusion whose maxima (toes, a mane) lie within ε
+    /// of each other — detail below the scale, not a branching. It becomes that bone's tip,
+    /// at its highest vertex in the bone's level, and its area the end of the bone. Whether
+    /// such a top holds one maximum or several depends on the pose; with this rule a limb end
+    /// is a tip either way. Segments are unchanged (a one-bone joint is its bone's segment).
+    fn tip_limb_ends(&mut self, levels: &[Level]) {
+        let mut j = 0;
+        while j < self.joints.len() {
+            let incident: Vec<usize> = (0..self.bones.len())
+                .filter(|&b| {
+                    self.bones[b].from == NodeRef::Joint(j) || self.bones[b].to == NodeRef::Joint(j)
+                })
+                .collect();
+            let limb_end = self.joints[j].improvement
+                && incident.len() == 1
+                && self.bones[incident[0]].to == NodeRef::Joint(j)
+                && self.bones[incident[0]].from != NodeRef::Joint(j);
+            if !limb_end {
+                j += 1;
+                continue;
+            }
+            let b = incident[0];
+            let values = &levels[self.bones[b].level.min(levels.len() - 1)].values;
+            let area = self.vertices_of(Owner::Joint(j));
+            let Some(&top) = area
+                .iter()
+                .max_by(|&&x, &&y| values[x as usize].total_cmp(&values[y as usize]))
+            else {
+                j += 1;
+                continue;
+            };
+            for &v in &area {
+                self.owner[v as usize] = Owner::Bone(b);
+            }
+            self.bones[b].top = area;
+            self.tips.push(top);
+            self.bones[b].to = NodeRef::Tip(self.tips.len() - 1);
+            self.bones[b].ends[1] = top;
+            // Remove joint j; later joints move down by one.
+            self.joints.remove(j);
+            let shift = |r: &mut NodeRef| {
+                if let NodeRef::Joint(i) = r {
+                    if *i > j {
+                        *i -= 1;
+                    }
+                }
+            };
+            for bone in &mut self.bones {
+                shift(&mut bone.from);
+                shift(&mut bone.to);
+            }
+            for o in &mut self.owner {
+                if let Owner::Joint(i) = o {
+                    if *i > j {
+                        *i -= 1;
+                    }
+                }
+            }
+        }
+    }
+
     fn vertices_of(&self, o: Owner) -> Vec<u32> {
         (0..self.owner.len() as u32)
             .filter(|&v| self.owner[v as usize] == o)
@@ -463,6 +652,7 @@ impl Structure {
                     ends: bone.ends,
                     level: bone.level,
                     arc: bone.arc,
+                    top: Vec::new(),
                 });
                 new_bones.push((id, start, end, matches!(bone.to, NodeRef::Joint(_))));
                 grafted += 1;
@@ -588,29 +778,44 @@ pub fn analyse(
     weights: &[f64],
     samples: usize,
     geometry: Geometry,
+    limb_ends: LimbEnds,
+    cuts: Cuts,
 ) -> Result<Analysis> {
     let first = levels
         .first()
         .ok_or_else(|| Error::InvalidRequest("no level to analyse".into()))?;
-    let mut s = level_structure(first, 0);
-    let mut bones_per_level = vec![s.bones.len()];
     let adjacency = mesh.vertex_neighbours();
+    let mut s = level_structure(first, 0);
+    s.glue_touching_joints(&adjacency);
+    let mut bones_per_level = vec![s.bones.len()];
     let mut used = 1;
     for (l, fine) in levels.iter().enumerate().skip(1) {
         if !s.joints.iter().any(|j| j.improvement) {
             break;
         }
-        let fine_s = level_structure(fine, l);
+        let mut fine_s = level_structure(fine, l);
+        fine_s.glue_touching_joints(&adjacency);
         bones_per_level.push(s.refine(fine, &fine_s, &adjacency));
         used += 1;
     }
-    let face_labels = segment(mesh, &s);
+    if limb_ends == LimbEnds::Tip {
+        s.tip_limb_ends(&levels[..used]);
+    }
+    let face_labels = segment(mesh, &s, &levels[..used], cuts);
     let segments = face_labels
         .iter()
         .map(|&l| l as usize + 1)
         .max()
         .unwrap_or(0);
-    let skeleton = assemble(mesh, &s, &levels[..used], weights, samples, geometry);
+    let skeleton = assemble(
+        mesh,
+        &s,
+        &levels[..used],
+        weights,
+        samples,
+        geometry,
+        limb_ends,
+    );
     Ok(Analysis {
         skeleton,
         face_labels,
@@ -646,6 +851,7 @@ fn assemble(
     weights: &[f64],
     samples: usize,
     geometry: Geometry,
+    limb_ends: LimbEnds,
 ) -> Skeleton {
     let refined = geometry == Geometry::Inside;
     let inside_test = refined.then(|| geometry::InsideTest::new(mesh));
@@ -698,6 +904,13 @@ fn assemble(
         match *o {
             Owner::Joint(j) => joint_vertices[j].push(v as u32),
             Owner::Bone(b) => bone_vertices[b].push(v as u32),
+        }
+    }
+    // A tipped limb end's area is drawn as the joint it was (see below), not as level sets.
+    for (b, bone) in s.bones.iter().enumerate() {
+        if !bone.top.is_empty() {
+            let top: std::collections::HashSet<u32> = bone.top.iter().copied().collect();
+            bone_vertices[b].retain(|v| !top.contains(v));
         }
     }
     // Nodes: joints then tips.
@@ -840,6 +1053,18 @@ fn assemble(
                     polyline.push(blend(c, nodes[to].position, (fe - f) / eps));
                 }
             }
+            // A tipped limb end: through the centre of the joint area it was (not through its
+            // level sets: they may be several cycles, the horns of a head, whose centroid is
+            // no centre) when that centre is inside; else (between two horns) straight on.
+            if !bone.top.is_empty() {
+                let c = centroid(mesh, &bone.top, weights);
+                if inside_test
+                    .as_ref()
+                    .is_none_or(|it| it.clearly_inside(c, 1e-4 * spacing))
+                {
+                    polyline.push(c);
+                }
+            }
             polyline.push(nodes[to].position);
             if let Some(it) = &inside_test {
                 // Every point inside, one every `spacing`, then smoothed inside; twice, as
@@ -857,7 +1082,12 @@ fn assemble(
                 from,
                 to,
                 polyline,
-                vertices: bone_vertices[b].clone(),
+                vertices: {
+                    let mut v = bone_vertices[b].clone();
+                    v.extend(&bone.top);
+                    v.sort_unstable();
+                    v
+                },
                 t: level.t,
             }
         })
@@ -887,12 +1117,18 @@ fn assemble(
             }
         }
     }
-    // Dissolve regular joints with exactly two bone ends on two different bones.
+    // Dissolve regular joints with exactly two bone ends on two different bones: they are
+    // no branching (the segmentation joins their bones too). With tipped limb ends an
+    // improvement joint between a limb and the finer bone grafted beyond it is no branching
+    // either (a head with a nose: whether the nose was grafted varies with the pose).
+    let dissolvable = |kind: NodeKind| {
+        kind == NodeKind::Joint || (limb_ends == LimbEnds::Tip && kind == NodeKind::Improvement)
+    };
     let mut alive = vec![true; nodes.len()];
     loop {
         let mut changed = false;
         for j in 0..nj {
-            if !alive[j] || nodes[j].kind != NodeKind::Joint {
+            if !alive[j] || !dissolvable(nodes[j].kind) {
                 continue;
             }
             let ends: Vec<(usize, bool)> = bones
@@ -975,13 +1211,45 @@ fn assemble(
 /// Segments (§5.5): a joint with two bones joins them, a joint with one bone joins it, a
 /// one-parent-many-children joint joins its parent bone, other joints stay alone. Face
 /// label: the majority label of its vertices (the lowest vertex's label on a three-way tie).
-fn segment(mesh: &TriMesh, s: &Structure) -> Vec<u32> {
+fn segment(mesh: &TriMesh, s: &Structure, levels: &[Level], cuts: Cuts) -> Vec<u32> {
     let nj = s.joints.len();
-    let item = |o: Owner| match o {
-        Owner::Joint(j) => j,
-        Owner::Bone(b) => nj + b,
+    // Each bone's profile cuts (none for the paper's method): its pieces are items of their own.
+    let mut bone_cuts: Vec<Vec<f64>> = vec![Vec::new(); s.bones.len()];
+    if let Cuts::Profile = cuts {
+        let mut areas: Vec<Vec<u32>> = vec![Vec::new(); s.bones.len()];
+        for (v, o) in s.owner.iter().enumerate() {
+            if let Owner::Bone(b) = o {
+                areas[*b].push(v as u32);
+            }
+        }
+        for (b, bone) in s.bones.iter().enumerate() {
+            // Over the bone's own level sets, not a tipped limb end's top (see `assemble`).
+            if !bone.top.is_empty() {
+                let top: std::collections::HashSet<u32> = bone.top.iter().copied().collect();
+                areas[b].retain(|v| !top.contains(v));
+            }
+            let values = &levels[bone.level.min(levels.len() - 1)].values;
+            bone_cuts[b] = profile_cuts(mesh, values, &areas[b], PROFILE_DEPTH);
+        }
+    }
+    let mut first_item = Vec::with_capacity(s.bones.len());
+    let mut items = nj;
+    for c in &bone_cuts {
+        first_item.push(items);
+        items += c.len() + 1;
+    }
+    let bone_item = |b: usize, v: usize| {
+        let values = &levels[s.bones[b].level.min(levels.len() - 1)].values;
+        first_item[b] + bone_cuts[b].iter().filter(|&&y| values[v] > y).count()
     };
-    let mut uf = UnionFind::new(nj + s.bones.len());
+    let item = |v: usize| match s.owner[v] {
+        Owner::Joint(j) => j,
+        Owner::Bone(b) => bone_item(b, v),
+    };
+    // A joint meets a bone's lowest piece where the bone starts, its highest where it ends.
+    let low = |b: usize| first_item[b];
+    let high = |b: usize| first_item[b] + bone_cuts[b].len();
+    let mut uf = UnionFind::new(items);
     for j in 0..nj {
         let parents: Vec<usize> = (0..s.bones.len())
             .filter(|&b| s.bones[b].to == NodeRef::Joint(j))
@@ -991,14 +1259,17 @@ fn segment(mesh: &TriMesh, s: &Structure) -> Vec<u32> {
             .collect();
         let degree = parents.len() + children.len();
         if degree == 2 || degree == 1 {
-            for &b in parents.iter().chain(&children) {
-                uf.union(j, nj + b);
+            for &b in &parents {
+                uf.union(j, high(b));
+            }
+            for &b in &children {
+                uf.union(j, low(b));
             }
         } else if parents.len() == 1 && children.len() >= 2 {
-            uf.union(j, nj + parents[0]);
+            uf.union(j, high(parents[0]));
         }
     }
-    let vertex_item: Vec<usize> = s.owner.iter().map(|&o| uf.find(item(o))).collect();
+    let vertex_item: Vec<usize> = (0..s.owner.len()).map(|v| uf.find(item(v))).collect();
     let mut compact = std::collections::HashMap::new();
     mesh.faces
         .iter()
@@ -1054,7 +1325,15 @@ pub fn skeletonize(
         let mu = mu(&pairs.values, field.pairs_used, t, op.area);
         levels.push(Level::new(mesh, t, field.values, mu, options.kappa)?);
     }
-    analyse(mesh, &levels, &weights, options.samples, options.geometry)
+    analyse(
+        mesh,
+        &levels,
+        &weights,
+        options.samples,
+        options.geometry,
+        options.limb_ends,
+        options.cuts,
+    )
 }
 
 /// Faces with at least two vertices in a region.
@@ -1075,6 +1354,110 @@ fn level_set_centre(
     faces: &[&[u32; 3]],
     y: f64,
 ) -> Option<[f64; 3]> {
+    level_set(mesh, values, faces, y).1
+}
+
+/// Where a bone's cross-section profile bends inward — a neck, the inner corner of a step:
+/// the concave creases at which people divide shapes into parts (Hoffman & Richards' minima
+/// rule). The profile is the radius r = perimeter/2π of the level sets (the cross-sections)
+/// against arc length s along their centres, at 128 level values over the bone's range. At
+/// each s it is compared with the mean of r at h before and after, for windows h of 1, 2, 4
+/// and 8 local radii that fit inside the bone (windows that scale with the part, so the
+/// rule has no length unit); a cut goes where the largest such excess is a local maximum of
+/// at least `depth` times r and no deeper cut is within a radius. Returns the cuts' level
+/// values, ascending.
+fn profile_cuts(mesh: &TriMesh, values: &[f64], area: &[u32], depth: f64) -> Vec<f64> {
+    const SAMPLES: usize = 128;
+    if area.len() < 16 {
+        return Vec::new();
+    }
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for &v in area {
+        lo = lo.min(values[v as usize]);
+        hi = hi.max(values[v as usize]);
+    }
+    if !(hi > lo) {
+        return Vec::new();
+    }
+    let inside: std::collections::HashSet<u32> = area.iter().copied().collect();
+    let faces = vertex_faces_of(mesh, &inside);
+    // (level value, arc length, radius) of every non-empty level set.
+    let mut profile: Vec<(f64, f64, f64)> = Vec::with_capacity(SAMPLES);
+    let mut last: Option<[f64; 3]> = None;
+    for k in 0..SAMPLES {
+        let y = lo + (hi - lo) * (k as f64 + 0.5) / SAMPLES as f64;
+        let (length, centre) = level_set(mesh, values, &faces, y);
+        let Some(c) = centre else { continue };
+        let s = match (last, profile.last()) {
+            (Some(p), Some(&(_, s0, _))) => s0 + crate::mesh::norm(crate::mesh::sub(c, p)),
+            _ => 0.0,
+        };
+        last = Some(c);
+        profile.push((y, s, length / (2.0 * std::f64::consts::PI)));
+    }
+    let n = profile.len();
+    if n < 5 {
+        return Vec::new();
+    }
+    // Against mesh-resolution wiggles: [1 2 1]/4 on r.
+    let r: Vec<f64> = (0..n)
+        .map(|k| {
+            let (a, b) = (
+                profile[k.saturating_sub(1)].2,
+                profile[(k + 1).min(n - 1)].2,
+            );
+            0.25 * (a + 2.0 * profile[k].2 + b)
+        })
+        .collect();
+    let s: Vec<f64> = profile.iter().map(|p| p.1).collect();
+    let radius_at = |x: f64| -> f64 {
+        let j = s.partition_point(|&v| v < x).clamp(1, n - 1);
+        let (s0, s1) = (s[j - 1], s[j]);
+        let w = if s1 > s0 {
+            ((x - s0) / (s1 - s0)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        r[j - 1] + w * (r[j] - r[j - 1])
+    };
+    let end = s[n - 1];
+    // Relative excess at the scales of 1, 2, 4 and 8 local radii that fit inside the bone: a
+    // sharp step shows at the smallest, a long gradual neck at the larger ones.
+    let excess: Vec<f64> = (0..n)
+        .map(|k| {
+            if !(r[k] > 0.0) {
+                return f64::NEG_INFINITY;
+            }
+            [1.0, 2.0, 4.0, 8.0]
+                .iter()
+                .map(|m| m * r[k])
+                .filter(|&h| s[k] - h >= 0.0 && s[k] + h <= end)
+                .map(|h| (0.5 * (radius_at(s[k] - h) + radius_at(s[k] + h)) - r[k]) / r[k])
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .collect();
+    let mut candidates: Vec<usize> = (1..n - 1)
+        .filter(|&k| excess[k] >= depth && excess[k] >= excess[k - 1] && excess[k] > excess[k + 1])
+        .collect();
+    candidates.sort_by(|&a, &b| excess[b].total_cmp(&excess[a]));
+    let mut cuts: Vec<usize> = Vec::new();
+    for k in candidates {
+        if cuts.iter().all(|&c| (s[c] - s[k]).abs() > r[c].max(r[k])) {
+            cuts.push(k);
+        }
+    }
+    let mut out: Vec<f64> = cuts.into_iter().map(|k| profile[k].0).collect();
+    out.sort_by(f64::total_cmp);
+    out
+}
+
+/// The length of the level set `f = y` in `faces` and its length-weighted centroid.
+fn level_set(
+    mesh: &TriMesh,
+    values: &[f64],
+    faces: &[&[u32; 3]],
+    y: f64,
+) -> (f64, Option<[f64; 3]>) {
     let (mut c, mut total) = ([0.0; 3], 0.0);
     for f in faces {
         let mut pts = Vec::with_capacity(2);
@@ -1096,7 +1479,10 @@ fn level_set_centre(
             total += len;
         }
     }
-    (total > 0.0).then(|| [c[0] / total, c[1] / total, c[2] / total])
+    (
+        total,
+        (total > 0.0).then(|| [c[0] / total, c[1] / total, c[2] / total]),
+    )
 }
 
 /// [`skeletonize`] for every component of a mesh (see [`crate::field::Spectra`]), merged
