@@ -207,6 +207,7 @@ enum Shape {
 const INTERRUPTED: i32 = 130;
 
 fn main() {
+    adf::eigen::limit_heap_retention();
     // Stop at once on Ctrl-C / SIGTERM (solves are not cancellable mid-iteration): remove
     // the temporary files of outputs being written, so nothing half-written remains and
     // every earlier output is as it was.

@@ -187,3 +187,20 @@ fn a_cluster_on_a_slice_boundary_comes_out_whole() {
         .collect();
     assert!(group.len() >= 3, "a degenerate group: {group:?}");
 }
+
+#[test]
+fn a_solver_used_again_after_a_sliced_solve_gives_the_same_pairs() {
+    // Slicing frees the band's factor once its lowest slice is done (memory); a later solve
+    // on the same solver makes it again.
+    let op = LaplaceBeltrami::new(&mesh::icosphere(5), MassKind::Lumped).unwrap();
+    let mut solver =
+        eigen::solver(&op, Backend::Cpu, &sliced(Vec::new()), &Progress::hidden()).unwrap();
+    let many = solver.solve(300, &Progress::hidden()).unwrap();
+    assert!(many.stats.slices.len() >= 2, "{}", many.stats.method);
+    let again = solver.solve(40, &Progress::hidden()).unwrap();
+    let fresh = solve(&op, 40, single());
+    for (a, b) in again.values.iter().zip(&fresh.values) {
+        assert!((a - b).abs() <= 1e-10 * b.abs().max(1.0), "{a} vs {b}");
+    }
+    assert!(again.residuals.iter().all(|&r| r <= 1e-8));
+}

@@ -251,6 +251,24 @@ impl<'a> ShiftInvertLanczos<'a> {
         super::parallelism(self.options.threads)
     }
 
+    /// Frees the factor (a sliced solve no longer needs the band's once its lowest slice is
+    /// done: on 163k vertices that is 0.2 GB of the peak); [`Self::ensure_factor`] makes it
+    /// again when a later solve needs it.
+    pub(crate) fn release_factor(&mut self) {
+        self.factor = None;
+    }
+
+    /// Factorises again after [`Self::release_factor`] (no-op when the factor is there or a
+    /// tiny mesh is solved densely).
+    pub(crate) fn ensure_factor(&mut self) -> Result<()> {
+        if self.factor.is_none() && (self.op.n() > DENSE_MAX_VERTICES || self.sigma < 0.0) {
+            let t0 = Instant::now();
+            self.factor = Some(ShiftedFactor::new(self.op, self.sigma, self.par())?);
+            self.factor_seconds += t0.elapsed().as_secs_f64();
+        }
+        Ok(())
+    }
+
     /// `out = C x = K⁻¹ M x`.
     fn apply(&self, x: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
         mass_apply(&self.op.mass, x, out.rb_mut());
@@ -387,6 +405,7 @@ pub(crate) fn sym_eig_desc(h: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
 impl EigenSolver for ShiftInvertLanczos<'_> {
     fn solve(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
         super::with_threads(self.options.threads, || {
+            self.ensure_factor()?;
             // Slicing asks for k ≥ 5 slices of pairs and k < n/4: k is valid there, and
             // `solve_band` checks it otherwise.
             if self.sigma > 0.0
@@ -443,6 +462,7 @@ impl ShiftInvertLanczos<'_> {
         progress: &Progress,
     ) -> Result<Eigenpairs> {
         check_k(self.op, k)?;
+        self.ensure_factor()?;
         let n = self.op.n();
         let b = self.options.block_size.clamp(1, 256);
         let round_up = |x: usize| x.div_ceil(b) * b;

@@ -447,6 +447,21 @@ pub(crate) fn stiffness_apply(op: &LaplaceBeltrami, x: MatRef<'_, f64>, out: Mat
     par_columns_mut(x, out, |xc, yc| op.apply_stiffness(xc, yc));
 }
 
+/// Fixes glibc's mmap threshold at its initial 128 KiB. glibc otherwise raises it each time a
+/// large block is freed, after which freed factor and basis memory stays in the process's
+/// heap: a sliced k = 1000 solve on 163k vertices peaked at 2.16 GB with it and 1.88 GB
+/// without. Process-wide, so the `adf` binary calls it at start; a library user may too (or
+/// set `MALLOC_MMAP_THRESHOLD_=131072`). No-op off glibc.
+pub fn limit_heap_retention() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator parameters; called before any other thread
+    // allocates in the binary, and harmless later.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 128 * 1024);
+    }
+}
+
 /// `‖Lφ_j − λ_j Mφ_j‖₂ / (max(λ_j, λ₁)·‖Mφ_j‖₂)` for every column, in f64. λ₁ is taken as
 /// the second value (or the first when k = 1); the max keeps λ₀ ≈ 0 from dividing by zero.
 pub fn relative_residuals(

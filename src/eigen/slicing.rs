@@ -419,13 +419,15 @@ fn solve_interval(
     // for a guard more, which speeds their convergence without waiting for the guard's.
     let sized = count + guard(count.max(8));
     let pairs = match first {
-        Some(band) => band.lock().unwrap().solve_band_tuned(
-            count,
-            sized,
-            &silent,
-            threads,
-            SLICE_TOLERANCE_FACTOR,
-        )?,
+        Some(band) => {
+            let mut band = band.lock().unwrap();
+            let pairs =
+                band.solve_band_tuned(count, sized, &silent, threads, SLICE_TOLERANCE_FACTOR);
+            // The other slices have factors of their own: the band's is not needed again
+            // (and is made anew if it is: a merged re-solve or a fallback to one band).
+            band.release_factor();
+            pairs?
+        }
         None => {
             let opts = EigenOptions {
                 threads,
