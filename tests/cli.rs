@@ -170,6 +170,16 @@ fn bad_input_exits_non_zero_with_a_one_line_message() {
         &["only 2930 vertices"],
     );
     expect_error(&["field", &spot(), "-t", "-1"], 4, &["-t must be positive"]);
+    expect_error(
+        &["segment", &spot(), "--cuts", "necks"],
+        4,
+        &["--cuts must be profile or paper", "\"necks\""],
+    );
+    expect_error(
+        &["skeleton", &spot(), "--limb-ends", "tips"],
+        4,
+        &["--limb-ends must be tip or paper"],
+    );
     // Past t = ln(1/δ) no eigenpair has weight δ: an error, not an ADF of zeros.
     expect_error(
         &["field", &spot(), "-t", "5"],

@@ -64,8 +64,9 @@ pub struct SkeletonOptions {
     pub cuts: Cuts,
 }
 
-/// A cut where a bone's profile radius falls this fraction below the mean of the radii one
-/// radius before and after it (see [`Cuts::Profile`]).
+/// A cut where a bone's profile radius lies this fraction of itself below the mean of the
+/// radii at h before and after it, for some window h of 1, 2, 4 or 8 local radii (see
+/// [`Cuts::Profile`]). The PSB mean moves by at most 0.004 over 0.1–0.3.
 pub const PROFILE_DEPTH: f64 = 0.15;
 
 /// Where segments end besides the skeleton's joints.
