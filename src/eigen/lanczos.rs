@@ -229,7 +229,6 @@ impl<'a> ShiftInvertLanczos<'a> {
         sigma: f64,
         progress: &Progress,
     ) -> Result<Self> {
-        let n = op.n();
         let mut this = ShiftInvertLanczos {
             op,
             options,
@@ -237,14 +236,16 @@ impl<'a> ShiftInvertLanczos<'a> {
             factor: None,
             factor_seconds: 0.0,
         };
-        if n <= DENSE_MAX_VERTICES && sigma > 0.0 {
-            return Ok(this);
+        if !this.solved_densely() {
+            progress.stage("factorise", 1);
         }
-        progress.stage("factorise", 1);
-        let t0 = Instant::now();
-        this.factor = Some(ShiftedFactor::new(op, sigma, this.par())?);
-        this.factor_seconds = t0.elapsed().as_secs_f64();
+        this.ensure_factor()?;
         Ok(this)
+    }
+
+    /// A tiny mesh at a positive shift is solved densely, without a factor.
+    fn solved_densely(&self) -> bool {
+        self.op.n() <= DENSE_MAX_VERTICES && self.sigma > 0.0
     }
 
     fn par(&self) -> Par {
@@ -258,10 +259,10 @@ impl<'a> ShiftInvertLanczos<'a> {
         self.factor = None;
     }
 
-    /// Factorises again after [`Self::release_factor`] (no-op when the factor is there or a
-    /// tiny mesh is solved densely).
+    /// Factorises `L + σM` — at construction, and again after [`Self::release_factor`]
+    /// (no-op when the factor is there or a tiny mesh is solved densely).
     pub(crate) fn ensure_factor(&mut self) -> Result<()> {
-        if self.factor.is_none() && (self.op.n() > DENSE_MAX_VERTICES || self.sigma < 0.0) {
+        if self.factor.is_none() && !self.solved_densely() {
             let t0 = Instant::now();
             self.factor = Some(ShiftedFactor::new(self.op, self.sigma, self.par())?);
             self.factor_seconds += t0.elapsed().as_secs_f64();
@@ -405,11 +406,11 @@ pub(crate) fn sym_eig_desc(h: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
 impl EigenSolver for ShiftInvertLanczos<'_> {
     fn solve(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
         super::with_threads(self.options.threads, || {
-            self.ensure_factor()?;
             // Slicing asks for k ≥ 5 slices of pairs and k < n/4: k is valid there, and
             // `solve_band` checks it otherwise.
+            // (Its lowest slice factorises again if an earlier solve released the factor.)
             if self.sigma > 0.0
-                && self.factor.is_some()
+                && !self.solved_densely()
                 && super::slicing::wanted(self.op.n(), k, &self.options)
             {
                 let (op, options) = (self.op, self.options.clone());

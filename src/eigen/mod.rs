@@ -449,8 +449,8 @@ pub(crate) fn stiffness_apply(op: &LaplaceBeltrami, x: MatRef<'_, f64>, out: Mat
 
 /// Fixes glibc's mmap threshold at its initial 128 KiB. glibc otherwise raises it each time a
 /// large block is freed, after which freed factor and basis memory stays in the process's
-/// heap: a sliced k = 1000 solve on 163k vertices peaked at 2.16 GB with it and 1.88 GB
-/// without. Process-wide, so the `adf` binary calls it at start; a library user may too (or
+/// heap: about 0.3 GB of a sliced k = 1000 solve's peak on 163k vertices (measured with
+/// `MALLOC_MMAP_THRESHOLD_`). Process-wide, so the `adf` binary calls it at start; a library user may too (or
 /// set `MALLOC_MMAP_THRESHOLD_=131072`). No-op off glibc.
 pub fn limit_heap_retention() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
