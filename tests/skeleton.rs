@@ -126,22 +126,15 @@ fn refinement_never_loses_a_coarse_node() {
         ]),
     ] {
         for limb_ends in [LimbEnds::Paper, LimbEnds::Tip] {
-            let coarse = analyse(
-                &m,
-                &SkeletonOptions {
-                    levels: 1,
+            let with_levels = |levels| {
+                let options = SkeletonOptions {
+                    levels,
                     limb_ends,
                     ..Default::default()
-                },
-            );
-            let fine = analyse(
-                &m,
-                &SkeletonOptions {
-                    levels: 4,
-                    limb_ends,
-                    ..Default::default()
-                },
-            );
+                };
+                analyse(&m, &options)
+            };
+            let (coarse, fine) = (with_levels(1), with_levels(4));
             assert!(fine.skeleton.bones.len() >= coarse.skeleton.bones.len());
             for n in &coarse.skeleton.nodes {
                 let survives = fine

@@ -490,28 +490,43 @@ impl Structure {
             for o in &mut self.owner {
                 *o = match *o {
                     Owner::Joint(j) if j == c => Owner::Joint(a),
-                    Owner::Joint(j) if j > c => Owner::Joint(j - 1),
                     Owner::Bone(b) if b == bone => Owner::Joint(a),
                     Owner::Bone(b) if b > bone => Owner::Bone(b - 1),
                     other => other,
                 };
             }
-            self.joints[a].improvement |= self.joints[c].improvement;
-            self.joints.remove(c);
             self.bones.remove(bone);
-            let a = if a > c { a - 1 } else { a };
             for b in &mut self.bones {
                 for r in [&mut b.from, &mut b.to] {
-                    if let NodeRef::Joint(j) = *r {
-                        *r = NodeRef::Joint(if j == c {
-                            a
-                        } else if j > c {
-                            j - 1
-                        } else {
-                            j
-                        });
+                    if *r == NodeRef::Joint(c) {
+                        *r = NodeRef::Joint(a);
                     }
                 }
+            }
+            self.joints[a].improvement |= self.joints[c].improvement;
+            self.remove_joint(c);
+        }
+    }
+
+    /// Removes joint `j`, which no vertex or bone refers to any more; later joints move down
+    /// by one.
+    fn remove_joint(&mut self, j: usize) {
+        self.joints.remove(j);
+        let shift = |i: &mut usize| {
+            if *i > j {
+                *i -= 1;
+            }
+        };
+        for bone in &mut self.bones {
+            for r in [&mut bone.from, &mut bone.to] {
+                if let NodeRef::Joint(i) = r {
+                    shift(i);
+                }
+            }
+        }
+        for o in &mut self.owner {
+            if let Owner::Joint(i) = o {
+                shift(i);
             }
         }
     }
@@ -555,27 +570,26 @@ impl Structure {
             self.tips.push(top);
             self.bones[b].to = NodeRef::Tip(self.tips.len() - 1);
             self.bones[b].ends[1] = top;
-            // Remove joint j; later joints move down by one.
-            self.joints.remove(j);
-            let shift = |r: &mut NodeRef| {
-                if let NodeRef::Joint(i) = r {
-                    if *i > j {
-                        *i -= 1;
-                    }
-                }
-            };
-            for bone in &mut self.bones {
-                shift(&mut bone.from);
-                shift(&mut bone.to);
-            }
-            for o in &mut self.owner {
-                if let Owner::Joint(i) = o {
-                    if *i > j {
-                        *i -= 1;
-                    }
-                }
+            self.remove_joint(j);
+        }
+    }
+
+    /// Each bone's own area: the vertices it owns, less a tipped limb end's top (which is
+    /// part of its segment but not of its level sets).
+    fn bone_areas(&self) -> Vec<Vec<u32>> {
+        let mut areas: Vec<Vec<u32>> = vec![Vec::new(); self.bones.len()];
+        for (v, o) in self.owner.iter().enumerate() {
+            if let Owner::Bone(b) = *o {
+                areas[b].push(v as u32);
             }
         }
+        for (area, bone) in areas.iter_mut().zip(&self.bones) {
+            if !bone.top.is_empty() {
+                let top: std::collections::HashSet<u32> = bone.top.iter().copied().collect();
+                area.retain(|v| !top.contains(v));
+            }
+        }
+        areas
     }
 
     fn vertices_of(&self, o: Owner) -> Vec<u32> {
@@ -900,20 +914,13 @@ fn assemble(
     };
     let nj = s.joints.len();
     let mut joint_vertices: Vec<Vec<u32>> = vec![Vec::new(); nj];
-    let mut bone_vertices: Vec<Vec<u32>> = vec![Vec::new(); s.bones.len()];
     for (v, o) in s.owner.iter().enumerate() {
-        match *o {
-            Owner::Joint(j) => joint_vertices[j].push(v as u32),
-            Owner::Bone(b) => bone_vertices[b].push(v as u32),
+        if let Owner::Joint(j) = *o {
+            joint_vertices[j].push(v as u32);
         }
     }
-    // A tipped limb end's area is drawn as the joint it was (see below), not as level sets.
-    for (b, bone) in s.bones.iter().enumerate() {
-        if !bone.top.is_empty() {
-            let top: std::collections::HashSet<u32> = bone.top.iter().copied().collect();
-            bone_vertices[b].retain(|v| !top.contains(v));
-        }
-    }
+    // A tipped limb end's top is drawn as the joint it was (see below), not as level sets.
+    let bone_vertices = s.bone_areas();
     // Nodes: joints then tips.
     let mut nodes: Vec<SkeletonNode> = Vec::new();
     let node_of = |r: NodeRef| -> usize {
@@ -1217,18 +1224,9 @@ fn segment(mesh: &TriMesh, s: &Structure, levels: &[Level], cuts: Cuts) -> Vec<u
     // Each bone's profile cuts (none for the paper's method): its pieces are items of their own.
     let mut bone_cuts: Vec<Vec<f64>> = vec![Vec::new(); s.bones.len()];
     if let Cuts::Profile = cuts {
-        let mut areas: Vec<Vec<u32>> = vec![Vec::new(); s.bones.len()];
-        for (v, o) in s.owner.iter().enumerate() {
-            if let Owner::Bone(b) = o {
-                areas[*b].push(v as u32);
-            }
-        }
+        // Over the bone's own level sets, not a tipped limb end's top.
+        let areas = s.bone_areas();
         for (b, bone) in s.bones.iter().enumerate() {
-            // Over the bone's own level sets, not a tipped limb end's top (see `assemble`).
-            if !bone.top.is_empty() {
-                let top: std::collections::HashSet<u32> = bone.top.iter().copied().collect();
-                areas[b].retain(|v| !top.contains(v));
-            }
             let values = &levels[bone.level.min(levels.len() - 1)].values;
             bone_cuts[b] = profile_cuts(mesh, values, &areas[b], PROFILE_DEPTH);
         }
