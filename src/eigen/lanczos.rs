@@ -508,7 +508,7 @@ impl ShiftInvertLanczos<'_> {
         }
         {
             let (none, first) = v.as_mut().split_at_col_mut(0);
-            ortho.extend(none.rb(), first.subcols_mut(0, b), z.as_mut(), &mut rng);
+            ortho.extend(none.rb(), first.subcols_mut(0, b), z.as_mut(), &mut rng, 0);
         }
         // Convergence is judged on the Krylov estimate first, then confirmed in f64.
         let krylov_tol = 0.1 * self.options.tolerance;
@@ -518,6 +518,9 @@ impl ShiftInvertLanczos<'_> {
             stats.iterations = restart + 1;
             let mut since_check = 0;
             let mut early: Option<Ritz> = None;
+            // The block expanded first after a restart couples to every kept Ritz vector;
+            // later ones, by the three-term recurrence, only to the last two blocks.
+            let cycle_start = start;
             while start + b <= m {
                 let t = Instant::now();
                 let (done, mut rest) = v.as_mut().split_at_col_mut(start + b);
@@ -527,8 +530,14 @@ impl ShiftInvertLanczos<'_> {
                 stats.operator_applications += b;
                 stats.apply_seconds += t.elapsed().as_secs_f64();
                 let t = Instant::now();
-                let (coef, r) =
-                    ortho.extend(done.rb(), rest.subcols_mut(0, b), z.as_mut(), &mut rng);
+                let local_from = if start == cycle_start { 0 } else { start - b };
+                let (coef, r) = ortho.extend(
+                    done.rb(),
+                    rest.subcols_mut(0, b),
+                    z.as_mut(),
+                    &mut rng,
+                    local_from,
+                );
                 h.as_mut()
                     .submatrix_mut(0, start, start + b, b)
                     .copy_from(&coef);

@@ -28,6 +28,11 @@ fn chunk_rows(j: usize) -> usize {
     (target / j.max(1)).clamp(64, 8192)
 }
 
+/// Largest projection of a normalised block on the basis, after the local pass, that one
+/// unconfirmed subtraction removes to rounding: the block's norm changes by about its
+/// square, far from the cancellation that makes classical Gram–Schmidt need a second pass.
+const ROUNDING_ONLY: f64 = 1e-6;
+
 impl<'m> BlockOrtho<'m> {
     pub fn new(mass: &'m Mass, threads: usize) -> Self {
         BlockOrtho {
@@ -41,14 +46,18 @@ impl<'m> BlockOrtho<'m> {
         }
     }
 
-    /// `w ← w − v·sub` (when given), then returns `(vᵀMw, wᵀMw)`, in one sweep over `v`.
+    /// `w ← w − v·sub` (when given), then returns `(vᵀMw, wᵀMw)`, in one sweep over `v`
+    /// (`vᵀMw` only with `project`; zero otherwise).
     pub fn sweep(
         &self,
         v: MatRef<'_, f64>,
         mut w: MatMut<'_, f64>,
         sub: Option<MatRef<'_, f64>>,
+        project: bool,
     ) -> (Mat<f64>, Mat<f64>) {
         let (n, j, b) = (w.nrows(), v.ncols(), w.ncols());
+        // Without `project`, only the subtraction and the Gram matrix (c is returned zero).
+        let j_c = if project { j } else { 0 };
         let Mass::Lumped(diag) = self.mass else {
             // The consistent mass couples rows, so its sweep is done on whole matrices.
             if let (Some(sub), true) = (sub, j > 0) {
@@ -57,7 +66,7 @@ impl<'m> BlockOrtho<'m> {
             let mut z = Mat::<f64>::zeros(n, b);
             mass_apply(self.mass, w.rb(), z.as_mut());
             let mut c = Mat::<f64>::zeros(j, b);
-            if j > 0 {
+            if j_c > 0 {
                 matmul(
                     c.as_mut(),
                     Accum::Replace,
@@ -100,7 +109,7 @@ impl<'m> BlockOrtho<'m> {
                                     zr[(i, col)] = diag[r0 + i0 + i] * wr[(i, col)];
                                 }
                             }
-                            if j > 0 {
+                            if j_c > 0 {
                                 matmul(
                                     c.as_mut(),
                                     Accum::Add,
@@ -171,6 +180,16 @@ impl<'m> BlockOrtho<'m> {
     /// dependent directions by random ones. Returns `(coef, r)` with
     /// `w_before = v·coef + w_after·r`; `z` is N×b scratch.
     ///
+    /// `local_from`: the first column of `v` that the Lanczos recurrence couples to the new
+    /// block (its last two blocks; after a thick restart, the kept Ritz vectors too). Those
+    /// coefficients are removed first, by sweeps over those columns only; what is left of the
+    /// block's projection on all of `v` is then rounding (~1e-14), so one projection and one
+    /// subtraction over `v` leave the block orthogonal without the confirming projection
+    /// that classical Gram–Schmidt from scratch needs (DGKS: nothing cancels). Both still
+    /// read `v` twice, so the saving is flops, not traffic (measured ~10% of the
+    /// orthogonalisation time). A wrong `local_from` costs passes, not accuracy: a large
+    /// remainder gets confirmed passes until the loss of orthogonality is below 1e-13.
+    ///
     /// The block is normalised between Gram–Schmidt passes: once the iteration converges, the
     /// new direction is tiny next to its projection on `v`, and normalising only at the end
     /// would blow rounding errors up into a loss of orthogonality (ghost Ritz values).
@@ -180,16 +199,24 @@ impl<'m> BlockOrtho<'m> {
         mut w: MatMut<'_, f64>,
         mut z: MatMut<'_, f64>,
         rng: &mut SplitMix64,
+        local_from: usize,
     ) -> (Mat<f64>, Mat<f64>) {
-        let b = w.ncols();
-        let (c0, _) = self.sweep(v, w.rb_mut(), None);
-        let mut coef = Mat::<f64>::zeros(v.ncols(), b);
+        let (j, b) = (v.ncols(), w.ncols());
+        let mut from = local_from.min(j);
+        let (mut sub, _) = self.sweep(v.subcols(from, j - from), w.rb_mut(), None, true);
+        let mut coef = Mat::<f64>::zeros(j, b);
         let mut r = Mat::<f64>::identity(b, b);
-        let mut sub = c0;
-        for _pass in 0..4 {
+        // Whether the pass about to run removes only rounding (the local pass took the
+        // recurrence's coefficients): then nothing cancels, and one subtraction leaves the
+        // block orthogonal to rounding without a confirming projection (DGKS).
+        let mut rounding_only = false;
+        for _pass in 0..6 {
             // w_before = v·coef + w·r holds throughout; subtracting v·sub keeps it.
-            coef += &sub * &r;
-            let (c_raw, g) = self.sweep(v, w.rb_mut(), Some(sub.as_ref()));
+            let mut rows = coef.as_mut().subrows_mut(from, j - from);
+            rows += &sub * &r;
+            let vf = v.subcols(from, j - from);
+            let confirm = !rounding_only;
+            let (c_raw, g) = self.sweep(vf, w.rb_mut(), Some(sub.as_ref()), confirm);
             let (t, rp, bad) = Self::svqb(&g);
             matmul(
                 z.rb_mut(),
@@ -201,24 +228,32 @@ impl<'m> BlockOrtho<'m> {
             );
             w.copy_from(z.rb());
             r = &rp * &r;
-            let mut c = &c_raw * &t;
-            if !bad.is_empty() {
-                // Krylov breakdown: fresh random directions, which carry no coupling (their rows
-                // of r are zero); their projections are recomputed for the next pass.
-                for &j in &bad {
-                    for i in 0..w.nrows() {
-                        w[(i, j)] = rng.next_f64();
-                    }
+            // Krylov breakdown: fresh random directions, which carry no coupling (their rows
+            // of r are zero); their projections are computed by the next full sweep.
+            for &col in &bad {
+                for i in 0..w.nrows() {
+                    w[(i, col)] = rng.next_f64();
                 }
-                c = self.sweep(v, w.rb_mut(), None).0;
-            } else {
-                // On normalised columns c is the remaining loss of orthogonality.
-                let loss = (0..c.ncols())
-                    .map(|j| c.col(j).norm_max())
-                    .fold(0.0, f64::max);
-                if loss < 1e-13 {
-                    break;
-                }
+            }
+            if from > 0 || !bad.is_empty() {
+                // After the local pass (or a breakdown): the projections on all of v.
+                let local = from > 0 && bad.is_empty();
+                from = 0;
+                sub = self.sweep(v, w.rb_mut(), None, true).0;
+                let size = (0..b).map(|c| sub.col(c).norm_max()).fold(0.0, f64::max);
+                rounding_only = local && size < ROUNDING_ONLY;
+                continue;
+            }
+            if !confirm {
+                break;
+            }
+            let c = &c_raw * &t;
+            // On normalised columns c is the remaining loss of orthogonality.
+            let loss = (0..c.ncols())
+                .map(|j| c.col(j).norm_max())
+                .fold(0.0, f64::max);
+            if loss < 1e-13 {
+                break;
             }
             sub = c;
         }
