@@ -156,6 +156,32 @@ fn sliced_equals_the_single_band() {
 }
 
 #[test]
+fn slices_solved_one_at_a_time_in_the_result_equal_slices_side_by_side() {
+    // One thread: one slice at a time, each in the result's free columns (the memory-bound
+    // path of big meshes); two: side by side, each in a basis of its own.
+    let op = LaplaceBeltrami::new(&mesh::icosphere(5), MassKind::Lumped).unwrap();
+    let k = 600;
+    let with = |threads| {
+        solve(
+            &op,
+            k,
+            EigenOptions {
+                threads,
+                ..sliced(Vec::new())
+            },
+        )
+    };
+    let (one, two) = (with(1), with(2));
+    assert_eq!(one.stats.slices_at_once, 1);
+    assert_eq!(two.stats.slices_at_once, 2);
+    for pairs in [&one, &two] {
+        assert_counts_consistent(pairs, k);
+        assert_sound(&op, pairs);
+    }
+    assert_same_values(&one, &two);
+}
+
+#[test]
 fn a_cluster_on_a_slice_boundary_comes_out_whole() {
     let op = LaplaceBeltrami::new(&mesh::icosphere(5), MassKind::Lumped).unwrap();
     let k = 300;
@@ -164,7 +190,18 @@ fn a_cluster_on_a_slice_boundary_comes_out_whole() {
     // symmetry): put boundaries on one of them, and on the l = 15 cluster's middle.
     let on_cluster = reference.values[12 * 12 + 6];
     let also = reference.values[15 * 15 + 15];
-    let pairs = solve(&op, k, sliced(vec![60.0, on_cluster, also, 400.0]));
+    let boundaries = vec![60.0, on_cluster, also, 400.0];
+    // Both ways of running the slices (see above) merge the slices around it.
+    let one_at_a_time = EigenOptions {
+        threads: 1,
+        ..sliced(boundaries.clone())
+    };
+    let again = solve(&op, k, one_at_a_time);
+    assert_eq!(again.stats.slices_at_once, 1);
+    assert_counts_consistent(&again, k);
+    assert_sound(&op, &again);
+    assert_same_values(&again, &reference);
+    let pairs = solve(&op, k, sliced(boundaries));
     assert_counts_consistent(&pairs, k);
     assert_sound(&op, &pairs);
     assert_same_values(&pairs, &reference);

@@ -663,6 +663,7 @@ impl<D: BlockDevice> FilteredSubspace<'_, D> {
             residual_seconds: t.residual,
             factor_nnz: 0,
             polished: false,
+            slices_at_once: 0,
             slices: Vec::new(),
             iterative: Some(super::IterativeStats {
                 adapter: self.dev.adapter(),

@@ -1,6 +1,6 @@
 //! Dense generalised eigen-solve for small meshes (or k close to N), with faer.
 
-use super::{Eigenpairs, SolveStats, relative_residuals};
+use super::{Eigenpairs, SolveStats};
 use crate::error::{Error, Result};
 use crate::operator::{LaplaceBeltrami, Mass};
 use faer::linalg::triangular_solve::{
@@ -44,8 +44,7 @@ pub(crate) fn solve(op: &LaplaceBeltrami, k: usize) -> Result<Eigenpairs> {
         }
     };
     // Rayleigh quotients in f64 (L in edge-difference form), as for the iterative path.
-    let values = super::lanczos::rayleigh_quotients(op, vectors.as_ref());
-    let residuals = relative_residuals(op, &values, vectors.as_ref());
+    let (values, residuals) = super::rayleigh_quotients_and_residuals(op, vectors.as_ref());
     let (values, vectors, residuals) = super::lanczos::sorted_pairs(values, vectors, residuals);
     Ok(Eigenpairs {
         values,

@@ -9,9 +9,7 @@
 //! eigenvalues are Rayleigh quotients and every residual is checked explicitly in f64.
 
 use super::ortho::BlockOrtho;
-use super::{
-    EigenOptions, EigenSolver, Eigenpairs, SolveStats, check_k, dense, relative_residuals,
-};
+use super::{EigenOptions, EigenSolver, Eigenpairs, SolveStats, check_k, dense};
 use crate::error::{Error, Result};
 use crate::operator::{LaplaceBeltrami, Mass};
 use crate::progress::Progress;
@@ -337,9 +335,7 @@ impl<'a> ShiftInvertLanczos<'a> {
         let w = Mat::from_fn(k, k, |i, j| w[(i, k - 1 - j)]);
         restart_in_place(x.rb_mut(), w.as_ref(), k, self.par());
         y.copy_from(x.rb());
-        let values = rayleigh_quotients(op, y.rb());
-        let residuals = relative_residuals(op, &values, y.rb());
-        (values, residuals)
+        super::rayleigh_quotients_and_residuals(op, y.rb())
     }
 
     fn solve_threads(&self) -> usize {
@@ -430,20 +426,17 @@ impl ShiftInvertLanczos<'_> {
         self.sigma
     }
 
-    /// [`Self::solve_band_sized`] with `threads` helper threads and the tolerance scaled by
-    /// `tolerance_factor`, for this call.
-    pub(crate) fn solve_band_tuned(
+    /// Runs `f` with `threads` helper threads and the tolerance scaled by `tolerance_factor`.
+    pub(crate) fn tuned<R>(
         &mut self,
-        k: usize,
-        sized_for: usize,
-        progress: &Progress,
         threads: usize,
         tolerance_factor: f64,
-    ) -> Result<Eigenpairs> {
+        f: impl FnOnce(&mut Self) -> R,
+    ) -> R {
         let saved = self.options.clone();
         self.options.threads = threads;
         self.options.tolerance *= tolerance_factor;
-        let r = self.solve_band_sized(k, sized_for, progress);
+        let r = f(self);
         self.options = saved;
         r
     }
@@ -451,6 +444,16 @@ impl ShiftInvertLanczos<'_> {
     /// The k eigenpairs nearest −σ (for σ > 0: the lowest k) in one Krylov basis.
     pub(crate) fn solve_band(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
         self.solve_band_sized(k, k, progress)
+    }
+
+    /// Columns of the workspace a solve of `k` pairs with its basis sized for `sized_for`
+    /// takes: the Krylov basis of 3× `sized_for` (measured best against 2× and 4× on
+    /// spheres: fewer restarts, and the extra orthogonalisation costs less than the solves it
+    /// saves; slices, whose wanted pairs lie on both sides of the shift, converged far slower
+    /// with 2×) and the next block.
+    pub(crate) fn workspace_columns(k: usize, sized_for: usize, block_size: usize) -> usize {
+        let b = block_size.clamp(1, 256);
+        (3 * sized_for.max(k)).max(k + 3 * b).div_ceil(b) * b + b
     }
 
     /// [`Self::solve_band`] with the basis sized for `sized_for ≥ k` pairs: a slice asks for
@@ -463,28 +466,73 @@ impl ShiftInvertLanczos<'_> {
         progress: &Progress,
     ) -> Result<Eigenpairs> {
         check_k(self.op, k)?;
-        self.ensure_factor()?;
         let n = self.op.n();
-        let b = self.options.block_size.clamp(1, 256);
-        let round_up = |x: usize| x.div_ceil(b) * b;
-        // Basis of 3k (measured best against 2k and 4k on spheres: fewer restarts, and the
-        // extra orthogonalisation costs less than the solves it saves; slices, whose wanted
-        // pairs lie on both sides of the shift, converged far slower with 2k).
-        let sized_for = sized_for.max(k);
-        let m = round_up((3 * sized_for).max(k + 3 * b));
-        let dense = self.factor.is_none() || use_dense(n, m + b);
+        let columns = Self::workspace_columns(k, sized_for, self.options.block_size);
+        self.ensure_factor()?;
+        let dense = self.factor.is_none() || use_dense(n, columns);
         // Iterative: the Krylov basis and its blocks.
-        super::check_solve_memory(n, k, dense, m + 3 * b)?;
-        if dense && self.sigma < 0.0 {
+        super::check_solve_memory(n, k, dense, columns + 2 * self.options.block_size)?;
+        if dense {
+            return self.solve_densely(k);
+        }
+        let mut v = Mat::<f64>::zeros(n, columns);
+        let (values, residuals, stats) =
+            self.solve_band_into(k, sized_for, progress, v.as_mut())?;
+        v.truncate(n, k);
+        Ok(Eigenpairs {
+            values,
+            vectors: v,
+            residuals,
+            stats,
+        })
+    }
+
+    fn solve_densely(&self, k: usize) -> Result<Eigenpairs> {
+        let n = self.op.n();
+        if self.sigma < 0.0 {
             return Err(Error::Numerical(format!(
                 "a shifted solve of {k} pairs is too large for a mesh of {n} vertices"
             )));
         }
-        if dense {
-            let mut pairs = dense::solve(self.op, k)?;
-            pairs.stats.shift = self.sigma;
-            return Ok(pairs);
+        let mut pairs = dense::solve(self.op, k)?;
+        pairs.stats.shift = self.sigma;
+        Ok(pairs)
+    }
+
+    /// The iterative band solve in a workspace of the caller's (at least
+    /// [`Self::workspace_columns`] columns): the k pairs end in its first k columns, in
+    /// ascending order, and their values and residuals are returned. A sliced solve lends
+    /// each slice the not yet filled columns of the result, so no slice has a basis of its
+    /// own beside it.
+    pub(crate) fn solve_band_into(
+        &mut self,
+        k: usize,
+        sized_for: usize,
+        progress: &Progress,
+        workspace: MatMut<'_, f64>,
+    ) -> Result<(Vec<f64>, Vec<f64>, SolveStats)> {
+        check_k(self.op, k)?;
+        self.ensure_factor()?;
+        let n = self.op.n();
+        let b = self.options.block_size.clamp(1, 256);
+        let columns = Self::workspace_columns(k, sized_for, b);
+        if workspace.nrows() != n || workspace.ncols() < columns {
+            return Err(Error::Numerical(format!(
+                "eigensolver workspace of {} columns, {columns} needed",
+                workspace.ncols()
+            )));
         }
+        if self.factor.is_none() || use_dense(n, columns) {
+            let pairs = self.solve_densely(k)?;
+            let mut workspace = workspace;
+            workspace
+                .rb_mut()
+                .subcols_mut(0, k)
+                .copy_from(&pairs.vectors);
+            return Ok((pairs.values, pairs.residuals, pairs.stats));
+        }
+        let m = columns - b;
+        let mut v = workspace.subcols_mut(0, columns);
         // Kept Ritz vectors after a restart; m − keep must be whole blocks.
         let keep = m - ((m - k) / 2).div_ceil(b).max(1) * b;
         let ortho = BlockOrtho::new(&self.op.mass, self.options.threads);
@@ -498,7 +546,6 @@ impl ShiftInvertLanczos<'_> {
             ..Default::default()
         };
         let mut rng = SplitMix64(self.options.seed);
-        let mut v = Mat::<f64>::zeros(n, m + b);
         let mut h = Mat::<f64>::zeros(m + b, m + b);
         let mut z = Mat::<f64>::zeros(n, b);
         for j in 0..b {
@@ -605,8 +652,8 @@ impl ShiftInvertLanczos<'_> {
             if done {
                 let t = Instant::now();
                 let y = v.as_ref().subcols(0, k);
-                let mut values = rayleigh_quotients(self.op, y);
-                let mut residuals = relative_residuals(self.op, &values, y);
+                let (mut values, mut residuals) =
+                    super::rayleigh_quotients_and_residuals(self.op, y);
                 let mut worst = residuals.iter().cloned().fold(0.0, f64::max);
                 if worst > self.options.tolerance {
                     // Rounding in the factor (about ε·cond(L + σM)) can leave residuals above
@@ -620,14 +667,9 @@ impl ShiftInvertLanczos<'_> {
                 stats.residual_seconds += t.elapsed().as_secs_f64();
                 if worst <= self.options.tolerance {
                     progress.finish();
-                    v.truncate(n, k);
-                    let (values, vectors, residuals) = sorted_pairs(values, v, residuals);
-                    return Ok(Eigenpairs {
-                        values,
-                        vectors,
-                        residuals,
-                        stats,
-                    });
+                    let (values, residuals) =
+                        sort_pairs_in_place(values, v.subcols_mut(0, k), residuals);
+                    return Ok((values, residuals, stats));
                 }
                 let mut order: Vec<usize> = (0..k).collect();
                 order.sort_by(|&a, &b| residuals[b].total_cmp(&residuals[a]));
@@ -718,43 +760,59 @@ pub(crate) fn sorted_pairs(
     mut y: Mat<f64>,
     residuals: Vec<f64>,
 ) -> (Vec<f64>, Mat<f64>, Vec<f64>) {
-    let k = values.len();
-    let mut order: Vec<usize> = (0..k).collect();
+    let (values, residuals) = sort_pairs_in_place(values, y.as_mut(), residuals);
+    (values, y, residuals)
+}
+
+/// [`sorted_pairs`] on borrowed columns.
+pub(crate) fn sort_pairs_in_place(
+    values: Vec<f64>,
+    y: MatMut<'_, f64>,
+    residuals: Vec<f64>,
+) -> (Vec<f64>, Vec<f64>) {
+    let mut order: Vec<usize> = (0..values.len()).collect();
     order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
-    // Apply the permutation cycle by cycle with one spare column.
-    let mut placed = vec![false; k];
-    let mut spare = vec![0.0; y.nrows()];
-    for first in 0..k {
+    permute_columns(y, &order);
+    let sorted = order.iter().map(|&j| values[j]).collect();
+    let res = order.iter().map(|&j| residuals[j]).collect();
+    (sorted, res)
+}
+
+/// `y[:, d] ← y[:, order[d]]` for every d (`order` a permutation of the first columns), in
+/// place, cycle by cycle with one spare column.
+pub(crate) fn permute_columns(mut y: MatMut<'_, f64>, order: &[usize]) {
+    let n = y.nrows();
+    let mut placed = vec![false; order.len()];
+    let mut spare = vec![0.0; n];
+    let column = |y: &MatMut<'_, f64>, j: usize, out: &mut [f64]| {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = y[(i, j)];
+        }
+    };
+    let mut moving = vec![0.0; n];
+    for first in 0..order.len() {
         if placed[first] || order[first] == first {
             placed[first] = true;
             continue;
         }
-        spare.copy_from_slice(y.col(first).try_as_col_major().unwrap().as_slice());
+        column(&y, first, &mut spare);
         let mut dst = first;
         loop {
             let src = order[dst];
             placed[dst] = true;
             if src == first {
-                y.col_mut(dst)
-                    .try_as_col_major_mut()
-                    .unwrap()
-                    .as_slice_mut()
-                    .copy_from_slice(&spare);
+                y.rb_mut()
+                    .col_mut(dst)
+                    .copy_from(faer::ColRef::from_slice(&spare));
                 break;
             }
-            let (a, b) = (dst, src);
-            let column: Vec<f64> = y.col(b).try_as_col_major().unwrap().as_slice().to_vec();
-            y.col_mut(a)
-                .try_as_col_major_mut()
-                .unwrap()
-                .as_slice_mut()
-                .copy_from_slice(&column);
+            column(&y, src, &mut moving);
+            y.rb_mut()
+                .col_mut(dst)
+                .copy_from(faer::ColRef::from_slice(&moving));
             dst = src;
         }
     }
-    let sorted = order.iter().map(|&j| values[j]).collect();
-    let res = order.iter().map(|&j| residuals[j]).collect();
-    (sorted, y, res)
 }
 
 /// `λ_j = φ_jᵀLφ_j / φ_jᵀMφ_j` in f64 (L in edge-difference form).

@@ -140,12 +140,20 @@ pub struct SolveStats {
     pub factor_nnz: usize,
     /// Whether a final refined inverse-iteration step was needed to meet the tolerance.
     pub polished: bool,
+    /// Slices solved side by side in a sliced solve (0 for one band); at 1 each is solved in
+    /// the result's own free columns.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub slices_at_once: usize,
     /// The slices of a sliced solve (empty for one band).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub slices: Vec<slicing::SliceStats>,
     /// Details of the iterative (gpu / cpu-iterative) backends.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub iterative: Option<IterativeStats>,
+}
+
+fn is_zero(x: &usize) -> bool {
+    *x == 0
 }
 
 /// What the iterative backends add to [`SolveStats`].
@@ -460,6 +468,46 @@ pub fn limit_heap_retention() {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
         libc::mallopt(libc::M_TRIM_THRESHOLD, 128 * 1024);
     }
+}
+
+/// Rayleigh quotients `λ_j = φ_jᵀLφ_j / φ_jᵀMφ_j` and [`relative_residuals`] at them, in
+/// f64, from one product with L and M per column (the two separately take two).
+pub(crate) fn rayleigh_quotients_and_residuals(
+    op: &LaplaceBeltrami,
+    vectors: MatRef<'_, f64>,
+) -> (Vec<f64>, Vec<f64>) {
+    let n = op.n();
+    let parts: Vec<[f64; 3]> = par_columns(vectors, |_, x| {
+        let mut lx = vec![0.0; n];
+        let mut mx = vec![0.0; n];
+        op.apply_stiffness(x, &mut lx);
+        op.mass.apply(x, &mut mx);
+        let (mut xlx, mut xmx) = (0.0, 0.0);
+        for i in 0..n {
+            xlx += x[i] * lx[i];
+            xmx += x[i] * mx[i];
+        }
+        let lambda = xlx / xmx;
+        let (mut r2, mut m2) = (0.0, 0.0);
+        for i in 0..n {
+            let r = lx[i] - lambda * mx[i];
+            r2 += r * r;
+            m2 += mx[i] * mx[i];
+        }
+        [lambda, r2.sqrt(), m2.sqrt()]
+    });
+    let values: Vec<f64> = parts.iter().map(|p| p[0]).collect();
+    let lambda1 = values
+        .get(1)
+        .or(values.first())
+        .copied()
+        .unwrap_or(0.0)
+        .abs();
+    let residuals = parts
+        .iter()
+        .map(|&[lambda, r, m]| r / (lambda.abs().max(lambda1).max(f64::MIN_POSITIVE) * m))
+        .collect();
+    (values, residuals)
 }
 
 /// `‖Lφ_j − λ_j Mφ_j‖₂ / (max(λ_j, λ₁)·‖Mφ_j‖₂)` for every column, in f64. λ₁ is taken as

@@ -24,7 +24,7 @@
 //! each slice is one job given its interval.
 
 use super::lanczos::{ShiftInvertLanczos, ShiftedFactor};
-use super::{EigenOptions, Eigenpairs, relative_residuals};
+use super::{EigenOptions, Eigenpairs};
 use crate::error::{Error, Result};
 use crate::operator::LaplaceBeltrami;
 use crate::progress::Progress;
@@ -225,7 +225,7 @@ pub(crate) fn solve(
     let slices = bounds.len() - 1;
 
     // 2. Solve the slices, as many at a time as memory allows; each writes the pairs it owns
-    //    straight into its columns of the result.
+    //    straight into its columns of the result (one at a time: it is solved in them).
     let biggest = (1..=slices)
         .map(|j| below[j] - below[j - 1])
         .max()
@@ -237,36 +237,60 @@ pub(crate) fn solve(
         .clamp(1, total_threads.max(1))
         .min(slices);
     let threads = (total_threads / jobs).max(1);
-    let mut vectors = Mat::<f64>::zeros(n, k);
     let first_shift = band.shift();
     let band = std::sync::Mutex::new(band);
-    let solved = {
-        let mut ranges: Vec<std::sync::Mutex<Option<faer::MatMut<'_, f64>>>> = Vec::new();
-        let mut rest = vectors.as_mut();
-        for j in 1..=slices {
-            let width = below[j].min(k) - below[j - 1].min(k);
-            let (mine, tail) = rest.split_at_col_mut(width);
-            ranges.push(std::sync::Mutex::new(Some(mine)));
-            rest = tail;
-        }
-        let work = |j: usize| -> Result<Solved> {
-            let (lo, hi, count) = (bounds[j - 1], bounds[j], below[j] - below[j - 1]);
-            let first = if j == 1 { Some(&band) } else { None };
-            let mut range = ranges[j - 1]
-                .lock()
-                .unwrap()
-                .take()
-                .expect("one job per slice");
-            solve_interval(
-                op, lo, hi, count, first, &mut range, threads, options, progress,
-            )
-        };
-        match run_jobs(slices, jobs, threads, progress, work) {
-            Ok(solved) => solved,
+    let (mut vectors, solved) = if jobs == 1 {
+        match solve_in_place(
+            op,
+            &bounds,
+            &below,
+            k,
+            &band,
+            total_threads,
+            options,
+            progress,
+        ) {
+            Ok(x) => x,
             Err(e @ (Error::Interrupted | Error::OutOfMemory(_))) => return Err(e),
-            // A slice that cannot be solved: one band instead.
             Err(_) => return Ok(None),
         }
+    } else {
+        let mut vectors = Mat::<f64>::zeros(n, k);
+        let solved = {
+            let mut ranges: Vec<std::sync::Mutex<Option<faer::MatMut<'_, f64>>>> = Vec::new();
+            let mut rest = vectors.as_mut();
+            for j in 1..=slices {
+                let width = below[j].min(k) - below[j - 1].min(k);
+                let (mine, tail) = rest.split_at_col_mut(width);
+                ranges.push(std::sync::Mutex::new(Some(mine)));
+                rest = tail;
+            }
+            let work = |j: usize| -> Result<Solved> {
+                let (lo, hi, count) = (bounds[j - 1], bounds[j], below[j] - below[j - 1]);
+                let first = if j == 1 { Some(&band) } else { None };
+                let mut range = ranges[j - 1]
+                    .lock()
+                    .unwrap()
+                    .take()
+                    .expect("one job per slice");
+                solve_interval(
+                    op,
+                    (lo, hi, count),
+                    first,
+                    Placement::Copy(&mut range),
+                    threads,
+                    options,
+                    progress,
+                )
+            };
+            match run_jobs(slices, jobs, threads, progress, work) {
+                Ok(solved) => solved,
+                Err(e @ (Error::Interrupted | Error::OutOfMemory(_))) => return Err(e),
+                // A slice that cannot be solved: one band instead.
+                Err(_) => return Ok(None),
+            }
+        };
+        (vectors, solved)
     };
 
     // 3. A slice whose pairs did not match its count has a boundary inside a cluster (its
@@ -309,11 +333,9 @@ pub(crate) fn solve(
             let mut mine = mine;
             let again = solve_interval(
                 op,
-                bounds[a],
-                bounds[b],
-                below[b] - below[a],
+                (bounds[a], bounds[b], below[b] - below[a]),
                 if a == 0 { Some(&band) } else { None },
-                &mut mine,
+                Placement::Copy(&mut mine),
                 total_threads,
                 options,
                 progress,
@@ -349,8 +371,7 @@ pub(crate) fn solve(
         let w = g.min(b).min(k - b);
         joint_rayleigh_ritz(op, &mut vectors, b - w, b + w)?;
     }
-    let values = super::lanczos::rayleigh_quotients(op, vectors.as_ref());
-    let residuals = relative_residuals(op, &values, vectors.as_ref());
+    let (values, residuals) = super::rayleigh_quotients_and_residuals(op, vectors.as_ref());
     let worst = residuals.iter().cloned().fold(0.0, f64::max);
     if worst > options.tolerance {
         return Ok(None);
@@ -387,6 +408,7 @@ pub(crate) fn solve(
             seconds: part.seconds,
         })
         .collect();
+    stats.slices_at_once = jobs;
     stats.operator_applications = stats.slices.iter().map(|x| x.operator_applications).sum();
     stats.basis_size = stats.slices.iter().map(|x| x.basis_size).max().unwrap_or(0);
     stats.iterations = solved.iter().map(|p| p.stats.iterations).sum();
@@ -398,35 +420,54 @@ pub(crate) fn solve(
     }))
 }
 
+/// Where a slice's pairs go.
+enum Placement<'w, 'a> {
+    /// Copied into these columns from a basis of the slice's own.
+    Copy(&'w mut faer::MatMut<'a, f64>),
+    /// Solved in these columns (at least the slice's workspace): its pairs end in the first.
+    InPlace(faer::MatMut<'a, f64>),
+}
+
+/// Krylov basis of a slice owning `count` pairs: sized for a guard more, which speeds their
+/// convergence without waiting for the guard's.
+fn sized_for(count: usize) -> usize {
+    count + guard(count.max(8))
+}
+
 /// Solves the interval `(lo, hi]` holding `count` eigenvalues (with `first`, the band solver
-/// at the positive shift, for the lowest interval) and writes its pairs into `out` when
-/// they match the count.
+/// at the positive shift, for the lowest interval) and places its pairs when they match the
+/// count (only the first columns' worth, when the target is narrower than the count).
 #[allow(clippy::too_many_arguments)]
 fn solve_interval(
     op: &LaplaceBeltrami,
-    lo: f64,
-    hi: f64,
-    count: usize,
+    (lo, hi, count): (f64, f64, usize),
     first: Option<&std::sync::Mutex<&mut ShiftInvertLanczos<'_>>>,
-    out: &mut faer::MatMut<'_, f64>,
+    placement: Placement<'_, '_>,
     threads: usize,
     options: &EigenOptions,
     progress: &Progress,
 ) -> Result<Solved> {
     let t = Instant::now();
     let silent = progress.silent();
-    // The `count` pairs nearest the midpoint are exactly the interval's; the basis is sized
-    // for a guard more, which speeds their convergence without waiting for the guard's.
-    let sized = count + guard(count.max(8));
-    let pairs = match first {
+    // The `count` pairs nearest the midpoint are exactly the interval's.
+    let sized = sized_for(count);
+    let mut placement = placement;
+    let mut run = |solver: &mut ShiftInvertLanczos<'_>| match &mut placement {
+        Placement::InPlace(work) => solver
+            .solve_band_into(count, sized, &silent, work.rb_mut())
+            .map(|(values, _, stats)| (values, None, stats)),
+        Placement::Copy(_) => solver
+            .solve_band_sized(count, sized, &silent)
+            .map(|p| (p.values, Some(p.vectors), p.stats)),
+    };
+    let (values, vectors, stats) = match first {
         Some(band) => {
             let mut band = band.lock().unwrap();
-            let pairs =
-                band.solve_band_tuned(count, sized, &silent, threads, SLICE_TOLERANCE_FACTOR);
+            let r = band.tuned(threads, SLICE_TOLERANCE_FACTOR, &mut run);
             // The other slices have factors of their own: the band's is not needed again
             // (and is made anew if it is: a merged re-solve or a fallback to one band).
             band.release_factor();
-            pairs?
+            r?
         }
         None => {
             let opts = EigenOptions {
@@ -434,25 +475,125 @@ fn solve_interval(
                 tolerance: SLICE_TOLERANCE_FACTOR * options.tolerance,
                 ..options.clone()
             };
-            ShiftInvertLanczos::with_shift(op, opts, -0.5 * (lo + hi), &silent)?
-                .solve_band_sized(count, sized, &silent)?
+            run(&mut ShiftInvertLanczos::with_shift(
+                op,
+                opts,
+                -0.5 * (lo + hi),
+                &silent,
+            )?)?
         }
     };
-    let owned: Vec<usize> = (0..pairs.len())
-        .filter(|&i| pairs.values[i] > lo && pairs.values[i] <= hi)
-        .collect();
-    let placed = owned.len() == count;
-    if placed {
-        for (c, &i) in owned.iter().enumerate().take(out.ncols()) {
-            out.rb_mut().col_mut(c).copy_from(pairs.vectors.col(i));
-        }
+    // Exactly `count` pairs were asked for: they are the interval's when all lie in it.
+    let placed = values.len() == count && values.iter().all(|&x| x > lo && x <= hi);
+    if let (true, Placement::Copy(out), Some(vectors)) = (placed, &mut placement, &vectors) {
+        let width = out.ncols().min(count);
+        (**out)
+            .rb_mut()
+            .subcols_mut(0, width)
+            .copy_from(vectors.subcols(0, width));
     }
     Ok(Solved {
-        values: pairs.values,
+        values,
         placed,
-        stats: pairs.stats,
+        stats,
         seconds: t.elapsed().as_secs_f64(),
     })
+}
+
+/// The slices one after the other, each solved in the result's own columns not yet filled:
+/// the working set is the result, the running slice's basis beyond what is left of it, and
+/// one factor. The lowest slice goes first (its factor is the band's, then freed), the
+/// others from the widest basis down, so the last ones, whose bases reach past the result's
+/// end, are the smallest (k = 1000 on 163k vertices: 197 columns past k, against a 528-column
+/// basis beside the result). Returns the result in ascending order of slices.
+#[allow(clippy::too_many_arguments)]
+fn solve_in_place(
+    op: &LaplaceBeltrami,
+    bounds: &[f64],
+    below: &[usize],
+    k: usize,
+    band: &std::sync::Mutex<&mut ShiftInvertLanczos<'_>>,
+    threads: usize,
+    options: &EigenOptions,
+    progress: &Progress,
+) -> Result<(Mat<f64>, Vec<Solved>)> {
+    let n = op.n();
+    let slices = bounds.len() - 1;
+    let count = |j: usize| below[j] - below[j - 1];
+    let width = |j: usize| below[j].min(k) - below[j - 1].min(k);
+    let columns = |j: usize| {
+        ShiftInvertLanczos::workspace_columns(count(j), sized_for(count(j)), options.block_size)
+    };
+    let mut order: Vec<usize> = (2..=slices).collect();
+    order.sort_by_key(|&j| std::cmp::Reverse(columns(j)));
+    order.insert(0, 1);
+    let mut offsets = vec![0usize; slices + 1];
+    let (mut filled, mut total) = (0usize, k);
+    for &j in &order {
+        offsets[j] = filled;
+        total = total.max(filled + columns(j));
+        filled += width(j);
+    }
+    super::check_solve_memory(n, k, false, total + 2 * options.block_size)?;
+    let mut work = Mat::<f64>::zeros(n, total);
+    let mut solved: Vec<Option<Solved>> = (0..slices).map(|_| None).collect();
+    for &j in &order {
+        progress.check()?;
+        let start = offsets[j];
+        let part = solve_interval(
+            op,
+            (bounds[j - 1], bounds[j], count(j)),
+            (j == 1).then_some(band),
+            Placement::InPlace(work.as_mut().subcols_mut(start, total - start)),
+            threads,
+            options,
+            progress,
+        )?;
+        solved[j - 1] = Some(part);
+    }
+    // Slice by slice into ascending order: column d of the result is column
+    // `offsets[j] + c` of the work for the c-th pair of slice j.
+    let from: Vec<usize> = (1..=slices)
+        .flat_map(|j| offsets[j]..offsets[j] + width(j))
+        .collect();
+    super::lanczos::permute_columns(work.as_mut().subcols_mut(0, k), &from);
+    work.truncate(n, k);
+    release_spare_columns(&mut work, total);
+    let solved = solved
+        .into_iter()
+        .map(|s| s.expect("every slice solved"))
+        .collect();
+    Ok((work, solved))
+}
+
+/// Gives the pages of a matrix's columns past its width (up to `allocated`) back to the
+/// system: after a sliced solve they held the last slices' bases and are never read again.
+fn release_spare_columns(m: &mut Mat<f64>, allocated: usize) {
+    #[cfg(target_os = "linux")]
+    {
+        let stride = m.col_stride().max(0) as usize;
+        if allocated <= m.ncols() || stride == 0 {
+            return;
+        }
+        // SAFETY: sysconf only reads a system constant.
+        let page = match unsafe { libc::sysconf(libc::_SC_PAGESIZE) } {
+            p if p > 0 => p as usize,
+            _ => return,
+        };
+        let base = m.as_ptr_mut() as usize;
+        let start = (base + 8 * stride * m.ncols()).next_multiple_of(page);
+        let end = (base + 8 * stride * allocated) / page * page;
+        if end > start {
+            // SAFETY: [start, end) lies inside the matrix's own allocation, past the columns
+            // it still uses (nothing reads or writes there until it is freed); MADV_DONTNEED
+            // on private anonymous memory only drops its pages (they would read as zeros).
+            unsafe {
+                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_DONTNEED);
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = (m, allocated);
 }
 
 /// Counts below every boundary, factorisations spread over the threads.
