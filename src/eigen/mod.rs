@@ -476,38 +476,44 @@ pub(crate) fn rayleigh_quotients_and_residuals(
     op: &LaplaceBeltrami,
     vectors: MatRef<'_, f64>,
 ) -> (Vec<f64>, Vec<f64>) {
-    let n = op.n();
-    let parts: Vec<[f64; 3]> = par_columns(vectors, |_, x| {
-        let mut lx = vec![0.0; n];
-        let mut mx = vec![0.0; n];
-        op.apply_stiffness(x, &mut lx);
-        op.mass.apply(x, &mut mx);
-        let (mut xlx, mut xmx) = (0.0, 0.0);
-        for i in 0..n {
-            xlx += x[i] * lx[i];
-            xmx += x[i] * mx[i];
-        }
-        let lambda = xlx / xmx;
-        let (mut r2, mut m2) = (0.0, 0.0);
-        for i in 0..n {
-            let r = lx[i] - lambda * mx[i];
-            r2 += r * r;
-            m2 += mx[i] * mx[i];
-        }
-        [lambda, r2.sqrt(), m2.sqrt()]
-    });
+    let parts: Vec<[f64; 3]> = par_columns(vectors, |_, x| residual_norms(op, x, None));
     let values: Vec<f64> = parts.iter().map(|p| p[0]).collect();
+    let scale = residual_scale(&values);
+    let residuals = parts.iter().map(|&p| scale(p)).collect();
+    (values, residuals)
+}
+
+/// `[λ, ‖Lx − λMx‖₂, ‖Mx‖₂]` for one vector, at the given λ or its Rayleigh quotient.
+fn residual_norms(op: &LaplaceBeltrami, x: &[f64], lambda: Option<f64>) -> [f64; 3] {
+    let n = op.n();
+    let mut lx = vec![0.0; n];
+    let mut mx = vec![0.0; n];
+    op.apply_stiffness(x, &mut lx);
+    op.mass.apply(x, &mut mx);
+    let lambda = lambda.unwrap_or_else(|| {
+        let xlx: f64 = x.iter().zip(&lx).map(|(a, b)| a * b).sum();
+        let xmx: f64 = x.iter().zip(&mx).map(|(a, b)| a * b).sum();
+        xlx / xmx
+    });
+    let (mut r2, mut m2) = (0.0, 0.0);
+    for i in 0..n {
+        let r = lx[i] - lambda * mx[i];
+        r2 += r * r;
+        m2 += mx[i] * mx[i];
+    }
+    [lambda, r2.sqrt(), m2.sqrt()]
+}
+
+/// `[λ, ‖r‖, ‖Mx‖] ↦ ‖r‖ / (max(λ, λ₁)·‖Mx‖)`, with λ₁ the second of `values` (or the first
+/// when there is one); the max keeps λ₀ ≈ 0 from dividing by zero.
+fn residual_scale(values: &[f64]) -> impl Fn([f64; 3]) -> f64 + use<> {
     let lambda1 = values
         .get(1)
         .or(values.first())
         .copied()
         .unwrap_or(0.0)
         .abs();
-    let residuals = parts
-        .iter()
-        .map(|&[lambda, r, m]| r / (lambda.abs().max(lambda1).max(f64::MIN_POSITIVE) * m))
-        .collect();
-    (values, residuals)
+    move |[lambda, r, m]| r / (lambda.abs().max(lambda1).max(f64::MIN_POSITIVE) * m)
 }
 
 /// `‖Lφ_j − λ_j Mφ_j‖₂ / (max(λ_j, λ₁)·‖Mφ_j‖₂)` for every column, in f64. λ₁ is taken as
@@ -517,26 +523,8 @@ pub fn relative_residuals(
     values: &[f64],
     vectors: MatRef<'_, f64>,
 ) -> Vec<f64> {
-    let n = op.n();
-    let lambda1 = values
-        .get(1)
-        .or(values.first())
-        .copied()
-        .unwrap_or(0.0)
-        .abs();
+    let scale = residual_scale(values);
     par_columns(vectors.subcols(0, values.len()), |j, x| {
-        let mut lx = vec![0.0; n];
-        let mut mx = vec![0.0; n];
-        op.apply_stiffness(x, &mut lx);
-        op.mass.apply(x, &mut mx);
-        let mut r2 = 0.0;
-        let mut m2 = 0.0;
-        for i in 0..n {
-            let r = lx[i] - values[j] * mx[i];
-            r2 += r * r;
-            m2 += mx[i] * mx[i];
-        }
-        let scale = values[j].abs().max(lambda1).max(f64::MIN_POSITIVE);
-        r2.sqrt() / (scale * m2.sqrt())
+        scale(residual_norms(op, x, Some(values[j])))
     })
 }
