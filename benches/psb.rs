@@ -119,7 +119,7 @@ fn main() {
             p.lce
         );
     };
-    println!("\n                     default (profile cuts, tipped limb ends) | paper (§5.3–5.5)");
+    println!("\n                     default (concave cuts, tipped limb ends) | paper (§5.3–5.5)");
     println!("category      models  RI err     HD    GCE    LCE | RI err     HD    GCE    LCE");
     for (cat, s) in &by_cat {
         row(cat, s);

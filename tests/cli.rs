@@ -173,7 +173,7 @@ fn bad_input_exits_non_zero_with_a_one_line_message() {
     expect_error(
         &["segment", &spot(), "--cuts", "necks"],
         4,
-        &["--cuts must be profile or paper", "\"necks\""],
+        &["--cuts must be concave, profile or paper", "\"necks\""],
     );
     expect_error(
         &["skeleton", &spot(), "--limb-ends", "tips"],

@@ -452,7 +452,7 @@ def skeleton(
     t_min: float | None = None,
     geometry: str = "inside",
     limb_ends: str = "tip",
-    cuts: str = "profile",
+    cuts: str = "concave",
     backend: str = "cpu",
     tolerance: float = 1e-8,
     threads: int = 0,
@@ -469,9 +469,11 @@ def skeleton(
     the surface with the joint centres; ``"paper"`` is §5.5 as written.
     ``limb_ends="tip"`` (default) makes an improvement joint that ends a single bone (a
     protrusion whose top holds several maxima) that bone's tip; ``"paper"`` keeps it an
-    improvement joint (§5.3). ``cuts="profile"`` (default) also ends segments where a bone's
-    cross-section bends inward (a neck, the inner corner of a step); ``"paper"`` keeps a
-    bone one segment (§5.5). Returns a
+    improvement joint (§5.3). ``cuts="profile"`` also ends segments where a bone's
+    cross-section bends inward (a neck, the inner corner of a step); ``cuts="concave"``
+    (default) does that and then joins neighbouring segments whose common boundary is not
+    concave (not deep inside the two parts' convex hull: a cut across a smooth wall or along
+    a convex rim); ``"paper"`` keeps a bone one segment (§5.5). Returns a
     :class:`Skeleton`. Solver options as for :func:`eigen`; open or non-manifold meshes are a
     ``ValueError``.
     """
@@ -496,7 +498,7 @@ def segment(
     kappa: float = 0.05,
     levels: int | None = None,
     t_min: float | None = None,
-    cuts: str = "profile",
+    cuts: str = "concave",
     backend: str = "cpu",
     tolerance: float = 1e-8,
     threads: int = 0,

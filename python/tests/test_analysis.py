@@ -97,14 +97,20 @@ def test_skeleton_object_and_evaluate(spot):
         adf.evaluate(s.face_labels, np.zeros(3, dtype=np.int64))
     with pytest.raises(ValueError, match="-t must be positive"):
         adf.skeleton(V, F, t=-1)
-    with pytest.raises(ValueError, match="--cuts must be profile or paper"):
+    with pytest.raises(ValueError, match="--cuts must be concave, profile or paper"):
         adf.segment(V, F, cuts="necks")
     with pytest.raises(ValueError, match="--limb-ends must be tip or paper"):
         adf.skeleton(V, F, limb_ends="tips")
-    # The paper's cuts keep a bone one segment: never more segments than the default's,
-    # which only adds cuts along bones.
+    # The paper's cuts keep a bone one segment; profile cuts only add cuts along bones;
+    # the default ("concave") only joins profile segments: each a coarsening of the last.
     paper = adf.segment(V, F, levels=2, cuts="paper")
-    assert len(np.unique(paper)) <= len(np.unique(s.face_labels))
+    profile = adf.segment(V, F, levels=2, cuts="profile")
+    concave = s.face_labels
+    assert len(np.unique(paper)) <= len(np.unique(profile))
+    assert len(np.unique(concave)) <= len(np.unique(profile))
+    # Every default segment is a union of profile segments.
+    for label in np.unique(profile):
+        assert len(np.unique(concave[profile == label])) == 1
 
 
 def test_skeleton_needs_a_closed_surface():

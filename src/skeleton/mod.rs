@@ -75,21 +75,33 @@ pub const PROFILE_DEPTH: f64 = 0.15;
 pub enum Cuts {
     /// §5.5 as written: a bone (with the joints the paper merges into it) is one segment.
     Paper,
-    /// Beyond the paper (the default): a bone is also cut along the level set where its
-    /// cross-section profile bends inward — a neck, the inner corner of a step (see
-    /// [`PROFILE_DEPTH`]).
-    #[default]
+    /// Beyond the paper: a bone is also cut along the level set where its cross-section
+    /// profile bends inward — a neck, the inner corner of a step (see [`PROFILE_DEPTH`]).
     Profile,
+    /// The default: [`Cuts::Profile`], then neighbouring segments whose common boundary is
+    /// not concave are joined (see [`JOIN_CONCAVITY`]) — both halves of the minima rule
+    /// (Hoffman & Richards): part boundaries lie in concavities, and only there.
+    #[default]
+    Concave,
 }
 
+/// Neighbouring segments are joined unless their boundary lies at least this many of its
+/// own radii (RMS distance of its vertices from their centre) inside the convex hull of
+/// the two together, at its 90th percentile (see [`Cuts::Concave`]). A scale-free
+/// salience: a neck or an armpit lies deep inside, a cut across a smooth wall or along a
+/// convex rim on the hull. PSB mean Rand Index error 0.202 / 0.190 / 0.176 / 0.177 / 0.177 /
+/// 0.207 / 0.260 at 0.1 / 0.2 / 0.3 / 0.4 / 0.5 / 0.7 / 1.0: the middle of the plateau.
+pub const JOIN_CONCAVITY: f64 = 0.4;
+
 impl Cuts {
-    /// `profile` or `paper`.
+    /// `concave`, `profile` or `paper`.
     pub fn parse(s: &str) -> Result<Cuts> {
         match s {
+            "concave" => Ok(Cuts::Concave),
             "profile" => Ok(Cuts::Profile),
             "paper" => Ok(Cuts::Paper),
             other => Err(Error::InvalidRequest(format!(
-                "--cuts must be profile or paper; got {other:?}"
+                "--cuts must be concave, profile or paper; got {other:?}"
             ))),
         }
     }
@@ -159,7 +171,7 @@ impl Default for SkeletonOptions {
             samples: 8,
             geometry: Geometry::Inside,
             limb_ends: LimbEnds::Tip,
-            cuts: Cuts::Profile,
+            cuts: Cuts::Concave,
         }
     }
 }
@@ -816,7 +828,10 @@ pub fn analyse(
     if limb_ends == LimbEnds::Tip {
         s.tip_limb_ends(&levels[..used]);
     }
-    let face_labels = segment(mesh, &s, &levels[..used], cuts);
+    let mut face_labels = segment(mesh, &s, &levels[..used], cuts);
+    if cuts == Cuts::Concave {
+        join_across_convex_boundaries(mesh, &mut face_labels, JOIN_CONCAVITY);
+    }
     let segments = face_labels
         .iter()
         .map(|&l| l as usize + 1)
@@ -1223,7 +1238,7 @@ fn segment(mesh: &TriMesh, s: &Structure, levels: &[Level], cuts: Cuts) -> Vec<u
     let nj = s.joints.len();
     // Each bone's profile cuts (none for the paper's method): its pieces are items of their own.
     let mut bone_cuts: Vec<Vec<f64>> = vec![Vec::new(); s.bones.len()];
-    if let Cuts::Profile = cuts {
+    if matches!(cuts, Cuts::Profile | Cuts::Concave) {
         // Over the bone's own level sets, not a tipped limb end's top.
         let areas = s.bone_areas();
         for (b, bone) in s.bones.iter().enumerate() {
@@ -1285,6 +1300,125 @@ fn segment(mesh: &TriMesh, s: &Structure, levels: &[Level], cuts: Cuts) -> Vec<u
             *compact.entry(pick).or_insert(next)
         })
         .collect()
+}
+
+/// Neighbouring segments whose common boundary is not concave are joined, the least concave
+/// pair first, until every boundary left lies at least `salience` of its own radius inside
+/// the convex hull of its two segments ([`JOIN_CONCAVITY`]). The hull is its support
+/// function in 162 directions (an outer approximation), so two segments' hull is the max of
+/// two vectors; labels are renumbered in order of first face.
+fn join_across_convex_boundaries(mesh: &TriMesh, labels: &mut [u32], salience: f64) {
+    use std::collections::{BTreeMap, BTreeSet};
+    let dirs: Vec<[f64; 3]> = crate::mesh::icosphere(2)
+        .positions
+        .iter()
+        .map(|p| {
+            let n = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+            [p[0] / n, p[1] / n, p[2] / n]
+        })
+        .collect();
+    let dot = |d: &[f64; 3], x: &[f64; 3]| d[0] * x[0] + d[1] * x[1] + d[2] * x[2];
+    let count = labels.iter().map(|&l| l as usize + 1).max().unwrap_or(0);
+    let mut support = vec![vec![f64::NEG_INFINITY; dirs.len()]; count];
+    // Segments meeting at each vertex.
+    let mut at: Vec<BTreeSet<usize>> = vec![BTreeSet::new(); mesh.positions.len()];
+    for (i, f) in mesh.faces.iter().enumerate() {
+        let l = labels[i] as usize;
+        for &v in f {
+            at[v as usize].insert(l);
+            let x = &mesh.positions[v as usize];
+            for (k, d) in dirs.iter().enumerate() {
+                support[l][k] = support[l][k].max(dot(d, x));
+            }
+        }
+    }
+    // Boundary vertices of each pair of segments.
+    let mut boundary: BTreeMap<(usize, usize), Vec<usize>> = BTreeMap::new();
+    for (v, ls) in at.iter().enumerate() {
+        let ls: Vec<usize> = ls.iter().copied().collect();
+        for a in 0..ls.len() {
+            for b in a + 1..ls.len() {
+                boundary.entry((ls[a], ls[b])).or_default().push(v);
+            }
+        }
+    }
+    // Depth of a boundary inside the two segments' hull, in boundary radii.
+    let concavity = |a: usize, b: usize, verts: &[usize], support: &[Vec<f64>]| {
+        let mut depth: Vec<f64> = verts
+            .iter()
+            .map(|&v| {
+                let x = &mesh.positions[v];
+                dirs.iter()
+                    .enumerate()
+                    .map(|(k, d)| support[a][k].max(support[b][k]) - dot(d, x))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        depth.sort_by(f64::total_cmp);
+        let q = depth[(0.9 * (depth.len() - 1) as f64).round() as usize];
+        let n = verts.len() as f64;
+        let mut c = [0.0; 3];
+        for &v in verts {
+            for (ci, xi) in c.iter_mut().zip(mesh.positions[v]) {
+                *ci += xi / n;
+            }
+        }
+        let radius = (verts
+            .iter()
+            .map(|&v| {
+                let x = &mesh.positions[v];
+                (x[0] - c[0]).powi(2) + (x[1] - c[1]).powi(2) + (x[2] - c[2]).powi(2)
+            })
+            .sum::<f64>()
+            / n)
+            .sqrt();
+        q / radius.max(f64::MIN_POSITIVE)
+    };
+    let mut parent: Vec<usize> = (0..count).collect();
+    loop {
+        let best = boundary
+            .iter()
+            .map(|(&(a, b), verts)| (concavity(a, b, verts, &support), a, b))
+            .min_by(|x, y| x.0.total_cmp(&y.0));
+        let Some((c, a, b)) = best else { break };
+        if !(c < salience) {
+            break;
+        }
+        // b joins a.
+        parent[b] = a;
+        let joined = std::mem::take(&mut support[b]);
+        for (h, g) in support[a].iter_mut().zip(joined) {
+            *h = h.max(g);
+        }
+        let old = std::mem::take(&mut boundary);
+        for ((x, y), verts) in old {
+            let x = if x == b { a } else { x };
+            let y = if y == b { a } else { y };
+            if x == y {
+                continue;
+            }
+            boundary
+                .entry((x.min(y), x.max(y)))
+                .or_default()
+                .extend(verts);
+        }
+        for verts in boundary.values_mut() {
+            verts.sort_unstable();
+            verts.dedup();
+        }
+    }
+    let root = |mut l: usize| {
+        while parent[l] != l {
+            l = parent[l];
+        }
+        l
+    };
+    let mut compact = std::collections::HashMap::new();
+    for l in labels.iter_mut() {
+        let r = root(*l as usize);
+        let next = compact.len() as u32;
+        *l = *compact.entry(r).or_insert(next);
+    }
 }
 
 /// μ of a level: `(1/A) Σ_{i=1..=used} e^{−tλ_i/λ₁}`.
@@ -1603,4 +1737,56 @@ pub fn skeletonize_mesh(
     )?;
     let analysis = skeletonize_spectra(mesh, &spectra, options, &adf_options)?;
     Ok((spectra, analysis))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Labels of a sphere cut by the plane z = `z0` (and, for `three`, by z = −`z0`).
+    fn sphere_halves(mesh: &TriMesh, z0: f64, three: bool) -> Vec<u32> {
+        mesh.faces
+            .iter()
+            .map(|f| {
+                let z = f
+                    .iter()
+                    .map(|&v| mesh.positions[v as usize][2])
+                    .sum::<f64>()
+                    / 3.0;
+                u32::from(z > z0) + u32::from(three && z < -z0) * 2
+            })
+            .collect()
+    }
+
+    #[test]
+    fn cuts_across_a_convex_surface_are_joined_and_a_neck_is_kept() {
+        // A sphere cut anywhere: every boundary lies on the hull, one segment is left.
+        let sphere = crate::mesh::icosphere(4);
+        for (z0, three) in [(0.0, false), (0.6, false), (0.3, true)] {
+            let mut labels = sphere_halves(&sphere, z0, three);
+            join_across_convex_boundaries(&sphere, &mut labels, JOIN_CONCAVITY);
+            assert!(labels.iter().all(|&l| l == 0), "z0 = {z0}: {labels:?}");
+        }
+        // Two spheres joined by a neck a third as wide, cut at the neck: the boundary lies
+        // deep inside the hull of the two, so the halves stay apart.
+        let mut dumbbell = crate::mesh::icosphere(4);
+        for p in &mut dumbbell.positions {
+            p[2] *= 2.2;
+            let s = 1.0 - (2.0 / 3.0) * (-(p[2] / 0.5).powi(2)).exp();
+            p[0] *= s;
+            p[1] *= s;
+        }
+        let mut labels = sphere_halves(&dumbbell, 0.0, false);
+        let before = labels.clone();
+        join_across_convex_boundaries(&dumbbell, &mut labels, JOIN_CONCAVITY);
+        // The same two parts (renumbered in order of first face).
+        let first = before[0];
+        assert!(
+            labels
+                .iter()
+                .zip(&before)
+                .all(|(&l, &b)| (l == 0) == (b == first))
+        );
+        assert!(labels.contains(&1));
+    }
 }
