@@ -239,8 +239,8 @@ pub(crate) fn solve(
     let threads = (total_threads / jobs).max(1);
     let first_shift = band.shift();
     let band = std::sync::Mutex::new(band);
-    let (mut vectors, solved) = if jobs == 1 {
-        match solve_in_place(
+    let outcome = if jobs == 1 {
+        solve_in_place(
             op,
             &bounds,
             &below,
@@ -249,11 +249,7 @@ pub(crate) fn solve(
             total_threads,
             options,
             progress,
-        ) {
-            Ok(x) => x,
-            Err(e @ (Error::Interrupted | Error::OutOfMemory(_))) => return Err(e),
-            Err(_) => return Ok(None),
-        }
+        )
     } else {
         let mut vectors = Mat::<f64>::zeros(n, k);
         let solved = {
@@ -283,14 +279,15 @@ pub(crate) fn solve(
                     progress,
                 )
             };
-            match run_jobs(slices, jobs, threads, progress, work) {
-                Ok(solved) => solved,
-                Err(e @ (Error::Interrupted | Error::OutOfMemory(_))) => return Err(e),
-                // A slice that cannot be solved: one band instead.
-                Err(_) => return Ok(None),
-            }
+            run_jobs(slices, jobs, threads, progress, work)
         };
-        (vectors, solved)
+        solved.map(|solved| (vectors, solved))
+    };
+    let (mut vectors, solved) = match outcome {
+        Ok(x) => x,
+        Err(e @ (Error::Interrupted | Error::OutOfMemory(_))) => return Err(e),
+        // A slice that cannot be solved: one band instead.
+        Err(_) => return Ok(None),
     };
 
     // 3. A slice whose pairs did not match its count has a boundary inside a cluster (its
@@ -504,8 +501,9 @@ fn solve_interval(
 /// the working set is the result, the running slice's basis beyond what is left of it, and
 /// one factor. The lowest slice goes first (its factor is the band's, then freed), the
 /// others from the widest basis down, so the last ones, whose bases reach past the result's
-/// end, are the smallest (k = 1000 on 163k vertices: 197 columns past k, against a 528-column
-/// basis beside the result). Returns the result in ascending order of slices.
+/// end, are the smallest (k = 1000 on 163k vertices: 197 columns past k, where the largest
+/// slice's 544-column workspace used to sit beside the result). Returns the result in
+/// ascending order of slices.
 #[allow(clippy::too_many_arguments)]
 fn solve_in_place(
     op: &LaplaceBeltrami,
