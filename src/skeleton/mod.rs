@@ -1284,20 +1284,25 @@ fn segment(mesh: &TriMesh, s: &Structure, levels: &[Level], cuts: Cuts) -> Vec<u
         }
     }
     let vertex_item: Vec<usize> = (0..s.owner.len()).map(|v| uf.find(item(v))).collect();
-    let mut compact = std::collections::HashMap::new();
-    mesh.faces
-        .iter()
-        .map(|f| {
-            let l = f.map(|v| vertex_item[v as usize]);
-            let pick = if l[0] == l[1] || l[0] == l[2] {
-                l[0]
-            } else if l[1] == l[2] {
-                l[1]
-            } else {
-                l[(0..3).min_by_key(|&k| f[k]).unwrap()]
-            };
-            let next = compact.len() as u32;
-            *compact.entry(pick).or_insert(next)
+    numbered_in_order(mesh.faces.iter().map(|f| {
+        let l = f.map(|v| vertex_item[v as usize]);
+        if l[0] == l[1] || l[0] == l[2] {
+            l[0]
+        } else if l[1] == l[2] {
+            l[1]
+        } else {
+            l[(0..3).min_by_key(|&k| f[k]).unwrap()]
+        }
+    }))
+}
+
+/// Labels 0, 1, … in the order their items first appear.
+fn numbered_in_order<T: std::hash::Hash + Eq>(items: impl Iterator<Item = T>) -> Vec<u32> {
+    let mut number = std::collections::HashMap::new();
+    items
+        .map(|x| {
+            let next = number.len() as u32;
+            *number.entry(x).or_insert(next)
         })
         .collect()
 }
@@ -1374,11 +1379,19 @@ fn join_across_convex_boundaries(mesh: &TriMesh, labels: &mut [u32], salience: f
             .sqrt();
         q / radius.max(f64::MIN_POSITIVE)
     };
+    // Each pair's boundary vertices and concavity; a join changes only the pairs it touches.
+    let mut pairs: BTreeMap<(usize, usize), (Vec<usize>, f64)> = boundary
+        .into_iter()
+        .map(|((a, b), verts)| {
+            let c = concavity(a, b, &verts, &support);
+            ((a, b), (verts, c))
+        })
+        .collect();
     let mut parent: Vec<usize> = (0..count).collect();
     loop {
-        let best = boundary
+        let best = pairs
             .iter()
-            .map(|(&(a, b), verts)| (concavity(a, b, verts, &support), a, b))
+            .map(|(&(a, b), &(_, c))| (c, a, b))
             .min_by(|x, y| x.0.total_cmp(&y.0));
         let Some((c, a, b)) = best else { break };
         if !(c < salience) {
@@ -1390,21 +1403,25 @@ fn join_across_convex_boundaries(mesh: &TriMesh, labels: &mut [u32], salience: f
         for (h, g) in support[a].iter_mut().zip(joined) {
             *h = h.max(g);
         }
-        let old = std::mem::take(&mut boundary);
-        for ((x, y), verts) in old {
-            let x = if x == b { a } else { x };
-            let y = if y == b { a } else { y };
-            if x == y {
-                continue;
+        let mut touched: BTreeMap<(usize, usize), Vec<usize>> = BTreeMap::new();
+        pairs.retain(|&(x, y), (verts, _)| {
+            if x != a && x != b && y != a && y != b {
+                return true;
             }
-            boundary
-                .entry((x.min(y), x.max(y)))
-                .or_default()
-                .extend(verts);
-        }
-        for verts in boundary.values_mut() {
+            let (x, y) = (if x == b { a } else { x }, if y == b { a } else { y });
+            if x != y {
+                touched
+                    .entry((x.min(y), x.max(y)))
+                    .or_default()
+                    .append(verts);
+            }
+            false
+        });
+        for ((x, y), mut verts) in touched {
             verts.sort_unstable();
             verts.dedup();
+            let c = concavity(x, y, &verts, &support);
+            pairs.insert((x, y), (verts, c));
         }
     }
     let root = |mut l: usize| {
@@ -1413,12 +1430,8 @@ fn join_across_convex_boundaries(mesh: &TriMesh, labels: &mut [u32], salience: f
         }
         l
     };
-    let mut compact = std::collections::HashMap::new();
-    for l in labels.iter_mut() {
-        let r = root(*l as usize);
-        let next = compact.len() as u32;
-        *l = *compact.entry(r).or_insert(next);
-    }
+    let joined = numbered_in_order(labels.iter().map(|&l| root(l as usize)));
+    labels.copy_from_slice(&joined);
 }
 
 /// μ of a level: `(1/A) Σ_{i=1..=used} e^{−tλ_i/λ₁}`.
