@@ -96,8 +96,8 @@ pub fn parse_components(s: &str) -> Result<Components> {
 
 /// Skeleton options from the front ends' parameters: coarsest `t`, `kappa`, the levels
 /// either given or implied by a finest `t_min` (t, t/2, … down to ≥ t_min), and the
-/// geometry (`inside` or `paper`), the limb ends (`tip` or `paper`) and the cuts (`profile`
-/// or `paper`).
+/// geometry (`inside` or `paper`), the limb ends (`tip` or `paper`) and the cuts
+/// (`concave`, `profile` or `paper`).
 pub fn skeleton_options(
     t: f64,
     kappa: f64,
