@@ -33,6 +33,10 @@ fn chunk_rows(j: usize) -> usize {
 /// square, far from the cancellation that makes classical Gram–Schmidt need a second pass.
 const ROUNDING_ONLY: f64 = 1e-6;
 
+/// Loss of orthogonality (largest projection of a normalised block column on a basis
+/// column) at which a block counts as orthogonal to the basis and Gram–Schmidt stops.
+const ORTHOGONAL: f64 = 1e-13;
+
 impl<'m> BlockOrtho<'m> {
     pub fn new(mass: &'m Mass, threads: usize) -> Self {
         BlockOrtho {
@@ -185,10 +189,14 @@ impl<'m> BlockOrtho<'m> {
     /// coefficients are removed first, by sweeps over those columns only; what is left of the
     /// block's projection on all of `v` is then rounding (~1e-14), so one projection and one
     /// subtraction over `v` leave the block orthogonal without the confirming projection
-    /// that classical Gram–Schmidt from scratch needs (DGKS: nothing cancels). Both still
-    /// read `v` twice, so the saving is flops, not traffic (measured ~10% of the
-    /// orthogonalisation time). A wrong `local_from` costs passes, not accuracy: a large
-    /// remainder gets confirmed passes until the loss of orthogonality is below 1e-13.
+    /// that classical Gram–Schmidt from scratch needs (DGKS: nothing cancels). And where that
+    /// projection is already below [`ORTHOGONAL`] (most blocks: 1e-14..1e-13 measured), the
+    /// subtraction is skipped, so the block costs one read of `v`, not two; the basis then
+    /// stays orthogonal to 1e-13 per column pair, the bar the confirmed passes stop at, and
+    /// the projection is measured afresh for every block, so a loss that grows (converged
+    /// Ritz vectors leaking back in) is caught and removed. A wrong `local_from` costs
+    /// passes, not accuracy: a large remainder gets confirmed passes until the loss of
+    /// orthogonality is below [`ORTHOGONAL`].
     ///
     /// The block is normalised between Gram–Schmidt passes: once the iteration converges, the
     /// new direction is tiny next to its projection on `v`, and normalising only at the end
@@ -241,6 +249,11 @@ impl<'m> BlockOrtho<'m> {
                 from = 0;
                 sub = self.sweep(v, w.rb_mut(), None, true).0;
                 let size = (0..b).map(|c| sub.col(c).norm_max()).fold(0.0, f64::max);
+                if local && size < ORTHOGONAL {
+                    // Already orthogonal to the tolerance the confirmed passes stop at: the
+                    // subtraction (a second read of v) would change nothing that matters.
+                    break;
+                }
                 rounding_only = local && size < ROUNDING_ONLY;
                 continue;
             }
@@ -252,11 +265,88 @@ impl<'m> BlockOrtho<'m> {
             let loss = (0..c.ncols())
                 .map(|j| c.col(j).norm_max())
                 .fold(0.0, f64::max);
-            if loss < 1e-13 {
+            if loss < ORTHOGONAL {
                 break;
             }
             sub = c;
         }
         (coef, r)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An M-orthonormal basis of `cols` columns on `n` rows (lumped mass) and the mass.
+    fn basis(n: usize, cols: usize, rng: &mut SplitMix64) -> (Mass, Mat<f64>) {
+        let mass = Mass::Lumped((0..n).map(|i| 0.5 + (i % 7) as f64 * 0.25).collect());
+        let ortho = BlockOrtho::new(&mass, 1);
+        let mut v = Mat::<f64>::from_fn(n, cols, |_, _| rng.next_f64());
+        let mut z = Mat::<f64>::zeros(n, 16);
+        for start in (0..cols).step_by(16) {
+            let (done, mut rest) = v.as_mut().split_at_col_mut(start);
+            ortho.extend(
+                done.rb(),
+                rest.rb_mut().subcols_mut(0, 16),
+                z.as_mut(),
+                rng,
+                0,
+            );
+        }
+        (mass, v)
+    }
+
+    /// Largest |vᵀMw| entry and largest |wᵀMw − I| entry.
+    fn defects(mass: &Mass, v: MatRef<'_, f64>, w: MatRef<'_, f64>) -> (f64, f64) {
+        let mut mw = Mat::<f64>::zeros(w.nrows(), w.ncols());
+        mass_apply(mass, w, mw.as_mut());
+        let c = v.transpose() * &mw;
+        let g = w.transpose() * &mw - Mat::<f64>::identity(w.ncols(), w.ncols());
+        let max = |m: &Mat<f64>| {
+            (0..m.ncols())
+                .map(|j| m.col(j).norm_max())
+                .fold(0.0, f64::max)
+        };
+        (max(&c), max(&g))
+    }
+
+    /// A block coupled to the last two blocks of the basis (what the Lanczos recurrence
+    /// leaves) plus a leak of `leak` onto every basis column: the local pass removes the
+    /// coupling, and the leak is either below the bar (left, one read of the basis) or
+    /// above it (removed); either way the block is orthogonal to 1e-13 and
+    /// `w_before = v·coef + w_after·r` holds.
+    #[test]
+    fn a_block_leaking_onto_the_basis_comes_out_orthogonal_with_or_without_the_subtraction() {
+        let mut rng = SplitMix64(7);
+        let (n, j, b) = (3000, 96, 16);
+        let (mass, v) = basis(n, j, &mut rng);
+        let ortho = BlockOrtho::new(&mass, 1);
+        for leak in [1e-15, 1e-11, 1e-6] {
+            // An orthonormal block orthogonal to v, then coupled and leaked.
+            let mut w = Mat::<f64>::from_fn(n, b, |_, _| rng.next_f64());
+            let mut z = Mat::<f64>::zeros(n, b);
+            ortho.extend(v.as_ref(), w.as_mut(), z.as_mut(), &mut rng, 0);
+            let coupling = Mat::<f64>::from_fn(2 * b, b, |_, _| rng.next_f64());
+            let leak_coef = Mat::<f64>::from_fn(j, b, |_, _| leak * rng.next_f64().signum());
+            let mut before = w.clone();
+            before += v.subcols(j - 2 * b, 2 * b) * &coupling;
+            before += v.as_ref() * &leak_coef;
+            let mut after = before.clone();
+            let (coef, r) =
+                ortho.extend(v.as_ref(), after.as_mut(), z.as_mut(), &mut rng, j - 2 * b);
+            let (overlap, gram) = defects(&mass, v.as_ref(), after.as_ref());
+            assert!(overlap < 1e-13, "leak {leak:e}: overlap {overlap:e}");
+            assert!(gram < 1e-13, "leak {leak:e}: wᵀMw − I {gram:e}");
+            let rebuilt = v.as_ref() * &coef + &after * &r;
+            let err = (0..b)
+                .map(|c| (rebuilt.col(c) - before.col(c)).norm_max())
+                .fold(0.0, f64::max);
+            // The skipped leak is the only part coef does not hold.
+            assert!(
+                err < 1e-12 + j as f64 * leak.min(ORTHOGONAL),
+                "leak {leak:e}: {err:e}"
+            );
+        }
     }
 }
