@@ -1,8 +1,13 @@
-//! `cargo bench --bench eigen [-- [--no-scipy] [--threads-1] [FILTER…]]`
+//! `cargo bench --bench eigen [-- [--no-scipy] [--threads-1] [--repeat N] [--baseline ADF]
+//! [FILTER…]]`
 //!
 //! Times `adf eigen` (the CPU backend) on a 163,842-vertex icosphere (k = 100, 300, 1000 —
-//! the last sliced, and once more in one band as the comparison) and the 435k-vertex dragon
-//! (k = 100), each in its own process so peak memory is per case, and — when scipy is
+//! the last sliced, and once more in one band as the comparison), the 435k-vertex dragon
+//! (k = 100) and a 13,826-vertex PSB model (k = 128, the dataset-pipeline size), each in its
+//! own process so peak memory is per case. `--repeat N` runs each of our cases N times and
+//! reports the median (this VM's timings vary by ±25% over minutes); `--baseline ADF` runs
+//! another `adf` binary (an older build) on the same cases, alternating with ours, and
+//! prints the speed-up over it. And — when scipy is
 //! installed (`ADF_PYTHON`, else `.venv/bin/python`, else `python3`) — the paper's method
 //! (ARPACK shift-invert, scipy `eigsh`, `sigma=-1e-8`, one thread) on the same
 //! discretisation, side by side, with ratios and the largest eigenvalue disagreement (not
@@ -25,8 +30,8 @@ struct Case {
     anchor: bool,
 }
 
-fn run_adf(case: &Case, threads: usize) -> Option<Value> {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_adf"));
+fn run_adf(binary: &Path, case: &Case, threads: usize) -> Option<Value> {
+    let mut cmd = Command::new(binary);
     cmd.args([
         "eigen",
         case.mesh.to_str().unwrap(),
@@ -91,6 +96,38 @@ fn gib(v: &Value) -> f64 {
     v.as_f64().unwrap_or(0.0) / (1u64 << 30) as f64
 }
 
+fn total_seconds(run: &Value) -> f64 {
+    run["seconds"]["total"].as_f64().unwrap_or(f64::NAN)
+}
+
+/// The median run by total time, and the lowest and highest total.
+type Median = (Value, f64, f64);
+
+/// `repeat` runs of ours (and of the baseline, alternating): each one's median run by total
+/// time and the range of totals.
+fn timed_runs(
+    case: &Case,
+    threads: usize,
+    repeat: usize,
+    baseline: Option<&Path>,
+) -> (Option<Median>, Option<Median>) {
+    let ours = Path::new(env!("CARGO_BIN_EXE_adf"));
+    let (mut runs, mut base_runs) = (Vec::new(), Vec::new());
+    for _ in 0..repeat {
+        runs.extend(run_adf(ours, case, threads));
+        if let Some(b) = baseline {
+            base_runs.extend(run_adf(b, case, threads));
+        }
+    }
+    (median_run(runs), median_run(base_runs))
+}
+
+fn median_run(mut runs: Vec<Value>) -> Option<Median> {
+    runs.sort_by(|a, b| total_seconds(a).total_cmp(&total_seconds(b)));
+    let (lo, hi) = (total_seconds(runs.first()?), total_seconds(runs.last()?));
+    Some((runs.swap_remove(runs.len() / 2), lo, hi))
+}
+
 fn main() {
     let args: Vec<String> = std::env::args()
         .skip(1)
@@ -98,7 +135,34 @@ fn main() {
         .collect();
     let no_scipy = args.iter().any(|a| a == "--no-scipy");
     let single = args.iter().any(|a| a == "--threads-1");
-    let filters: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
+    let value_of = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let repeat: usize = value_of("--repeat").map_or(1, |r| {
+        r.parse()
+            .ok()
+            .filter(|&r| r > 0)
+            .expect("--repeat takes a positive count")
+    });
+    let baseline = value_of("--baseline").map(PathBuf::from);
+    if let Some(b) = &baseline {
+        assert!(b.exists(), "--baseline {}: no such file", b.display());
+    }
+    let values: Vec<&String> = ["--repeat", "--baseline"]
+        .iter()
+        .filter_map(|f| {
+            args.iter()
+                .position(|a| a == f)
+                .and_then(|i| args.get(i + 1))
+        })
+        .collect();
+    let filters: Vec<&String> = args
+        .iter()
+        .filter(|a| !a.starts_with("--") && !values.contains(a))
+        .collect();
 
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench-meshes");
     std::fs::create_dir_all(&dir).unwrap();
@@ -106,8 +170,15 @@ fn main() {
     if !sphere.exists() {
         adf::output::write_obj(&sphere, &adf::mesh::icosphere(7)).unwrap();
     }
-    let dragon =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/large/dragon_435k.obj");
+    let shared = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared");
+    let dragon = shared.join("meshes/large/dragon_435k.obj");
+    // The PSB model as OBJ, so scipy's reader gets the same mesh.
+    let psb = dir.join("psb161.obj");
+    let psb_off = shared.join("psb/off/161.off");
+    if !psb.exists() && psb_off.exists() {
+        let mesh = adf::mesh::load(&psb_off).unwrap();
+        adf::output::write_obj(&psb, &mesh).unwrap();
+    }
     let case = |name, mesh: &PathBuf, k, extra, anchor| Case {
         name,
         mesh: mesh.clone(),
@@ -121,6 +192,7 @@ fn main() {
         case("sphere163k", &sphere, 1000, &[], false),
         case("sphere163k", &sphere, 1000, &["--slicing", "off"], false),
         case("dragon435k", &dragon, 100, &[], true),
+        case("psb161", &psb, 128, &[], true),
     ];
     let scipy = !no_scipy && scipy_available();
     println!("machine: {}", machine());
@@ -128,6 +200,12 @@ fn main() {
         "adf: CPU backend (shift-invert block Lanczos, faer Cholesky); threads: {}",
         if single { "1" } else { "all" }
     );
+    if repeat > 1 {
+        println!("adf times: median of {repeat} runs");
+    }
+    if let Some(b) = &baseline {
+        println!("baseline: {} (alternating with ours)", b.display());
+    }
     println!(
         "anchor: {}",
         if scipy {
@@ -166,10 +244,12 @@ fn main() {
             );
             continue;
         }
-        let Some(ours) = run_adf(case, if single { 1 } else { 0 }) else {
+        let threads = if single { 1 } else { 0 };
+        let (Some((ours, lo, hi)), base) = timed_runs(case, threads, repeat, baseline.as_deref())
+        else {
             continue;
         };
-        let total = ours["seconds"]["total"].as_f64().unwrap();
+        let total = total_seconds(&ours);
         let solve = ours["seconds"]["solve"].as_f64().unwrap();
         let mut line = format!(
             "{:<12} {:>4} | {:>8.2} {:>8.2} {:>8.2} {:>9.1e} |",
@@ -218,6 +298,26 @@ fn main() {
             line += &format!(" ({})", case.extra.join(" "));
         }
         println!("{line}");
+        if repeat > 1 {
+            println!("{:<17} | adf s over {repeat} runs: {lo:.2}–{hi:.2}", "");
+        }
+        match (&baseline, &base) {
+            (Some(_), Some((b, blo, bhi))) => {
+                let (bt, bs) = (
+                    total_seconds(b),
+                    b["seconds"]["solve"].as_f64().unwrap_or(0.0),
+                );
+                println!(
+                    "{:<17} | baseline: adf s {bt:.2} [{blo:.2}–{bhi:.2}], solve s {bs:.2}, {:.2} GiB; ours {:.2}x faster in all, {:.2}x in the solve",
+                    "",
+                    gib(&b["peak_rss_bytes"]),
+                    bt / total,
+                    bs / solve,
+                );
+            }
+            (Some(_), None) => println!("{:<17} | baseline: failed (above)", ""),
+            _ => {}
+        }
         let s = &ours["solver"];
         if let Some(slices) = s["slices"].as_array() {
             let summary: Vec<String> = slices
