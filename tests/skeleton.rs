@@ -438,7 +438,7 @@ fn segments_end_at_a_neck_and_a_step_but_not_on_a_plain_spindle() {
     // A neck at x = 1.5 (half the radius) and, separately, a step at x = 1.2 (the end
     // beyond it half as thick): the parts on either side are different segments, cut near
     // the neck (the step's inner corner), where the paper's method keeps one segment.
-    let shapes: [(TriMesh, f64, f64); 2] = [
+    let shapes: [(TriMesh, f64, f64); 3] = [
         (
             spindle(|x| 1.0 - 0.5 * (-((x - 1.5) / 0.35).powi(2)).exp()),
             1.1,
@@ -449,6 +449,9 @@ fn segments_end_at_a_neck_and_a_step_but_not_on_a_plain_spindle() {
             0.8,
             1.7,
         ),
+        // A small sharp step (the end beyond x = 1.2 15% thinner, over one ring of faces):
+        // too shallow for the profile rule, but its inner corner is a concave crease.
+        (spindle(|x| if x > 1.2 { 0.85 } else { 1.0 }), 1.0, 1.4),
     ];
     for (m, a, b) in &shapes {
         let ours = analyse(m, &SkeletonOptions::default());

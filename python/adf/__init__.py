@@ -471,9 +471,10 @@ def skeleton(
     protrusion whose top holds several maxima) that bone's tip; ``"paper"`` keeps it an
     improvement joint (§5.3). ``cuts="profile"`` also ends segments where a bone's
     cross-section bends inward (a neck, the inner corner of a step); ``cuts="concave"``
-    (default) does that and then joins neighbouring segments whose common boundary is not
-    concave (not deep inside the two parts' convex hull: a cut across a smooth wall or along
-    a convex rim); ``"paper"`` keeps a bone one segment (§5.5). Returns a
+    (default) does that, also cuts along rings of sharp concave creases (a shaft's shallow
+    steps), and then joins neighbouring segments whose common boundary is neither concave
+    (deep inside the two parts' convex hull) nor on a crease (a cut across a smooth wall or
+    along a convex rim is joined); ``"paper"`` keeps a bone one segment (§5.5). Returns a
     :class:`Skeleton`. Solver options as for :func:`eigen`; open or non-manifold meshes are a
     ``ValueError``.
     """

@@ -159,8 +159,9 @@ pub struct SkeletonArgs {
     /// several maxima — is that bone's tip) or paper (it stays an improvement joint, §5.3).
     #[arg(long, default_value = "tip")]
     pub limb_ends: String,
-    /// concave (profile cuts, then neighbouring segments whose boundary is not concave —
-    /// not deep inside the two parts' convex hull — are joined), profile (segments also end
+    /// concave (profile cuts and cuts along concave crease rings, then neighbouring segments
+    /// whose boundary is neither concave — deep inside the two parts' convex hull — nor on a
+    /// crease are joined), profile (segments also end
     /// where a bone's cross-section bends inward: a neck, the inner corner of a step) or
     /// paper (a bone is one segment, §5.5).
     #[arg(long, default_value = "concave")]

@@ -78,9 +78,12 @@ pub enum Cuts {
     /// Beyond the paper: a bone is also cut along the level set where its cross-section
     /// profile bends inward — a neck, the inner corner of a step (see [`PROFILE_DEPTH`]).
     Profile,
-    /// The default: [`Cuts::Profile`], then neighbouring segments whose common boundary is
-    /// not concave are joined (see [`JOIN_CONCAVITY`]) — both halves of the minima rule
-    /// (Hoffman & Richards): part boundaries lie in concavities, and only there.
+    /// The default: [`Cuts::Profile`] and cuts along concave crease rings (level sets that
+    /// run along sharp concave edges for half their length, see [`CREASE_ANGLE`]: a step's
+    /// inner corner, however shallow), then neighbouring segments whose common boundary is
+    /// neither concave (see [`JOIN_CONCAVITY`]) nor on a crease are joined — both halves of
+    /// the minima rule (Hoffman & Richards): part boundaries lie in concavities, and only
+    /// there.
     #[default]
     Concave,
 }
@@ -92,6 +95,18 @@ pub enum Cuts {
 /// convex rim on the hull. PSB mean Rand Index error 0.202 / 0.190 / 0.176 / 0.177 / 0.177 /
 /// 0.207 / 0.260 at 0.1 / 0.2 / 0.3 / 0.4 / 0.5 / 0.7 / 1.0: the middle of the plateau.
 pub const JOIN_CONCAVITY: f64 = 0.4;
+
+/// A concave mesh edge is a crease where its faces' normals are more than this many degrees
+/// apart: the feature angle geometry tools use by default (VTK's feature edges, Blender's
+/// auto smooth). PSB mean Rand Index error 0.151 / 0.154 / 0.158 / 0.158 / 0.163 / 0.166 /
+/// 0.169 at 15 / 20 / 30 / 45 / 60 / 75 / 90°; lower angles reach smooth concave regions of
+/// coarse meshes, which depend on the resolution, so not below the convention.
+pub const CREASE_ANGLE: f64 = 30.0;
+
+/// A level set (or a segment boundary) runs along a crease where crease edges make up at
+/// least this fraction of its length (of its vertices, for a boundary): half the ring. PSB
+/// mean 0.155 / 0.158 / 0.167 at 0.3 / 0.5 / 0.7 (at 45°).
+pub const CREASE_FRACTION: f64 = 0.5;
 
 impl Cuts {
     /// `concave`, `profile` or `paper`.
@@ -828,9 +843,19 @@ pub fn analyse(
     if limb_ends == LimbEnds::Tip {
         s.tip_limb_ends(&levels[..used]);
     }
-    let mut face_labels = segment(mesh, &s, &levels[..used], cuts);
+    let creases = if cuts == Cuts::Concave {
+        concave_creases(mesh)
+    } else {
+        Vec::new()
+    };
+    let mut face_labels = segment(mesh, &s, &levels[..used], cuts, &creases);
     if cuts == Cuts::Concave {
-        join_across_convex_boundaries(mesh, &mut face_labels, JOIN_CONCAVITY);
+        let mut on_crease = vec![false; mesh.positions.len()];
+        for &(a, b) in &creases {
+            on_crease[a as usize] = true;
+            on_crease[b as usize] = true;
+        }
+        join_across_convex_boundaries(mesh, &mut face_labels, JOIN_CONCAVITY, &on_crease);
     }
     let segments = face_labels
         .iter()
@@ -1234,7 +1259,13 @@ fn assemble(
 /// Segments (§5.5): a joint with two bones joins them, a joint with one bone joins it, a
 /// one-parent-many-children joint joins its parent bone, other joints stay alone. Face
 /// label: the majority label of its vertices (the lowest vertex's label on a three-way tie).
-fn segment(mesh: &TriMesh, s: &Structure, levels: &[Level], cuts: Cuts) -> Vec<u32> {
+fn segment(
+    mesh: &TriMesh,
+    s: &Structure,
+    levels: &[Level],
+    cuts: Cuts,
+    creases: &[(u32, u32)],
+) -> Vec<u32> {
     let nj = s.joints.len();
     // Each bone's profile cuts (none for the paper's method): its pieces are items of their own.
     let mut bone_cuts: Vec<Vec<f64>> = vec![Vec::new(); s.bones.len()];
@@ -1243,7 +1274,7 @@ fn segment(mesh: &TriMesh, s: &Structure, levels: &[Level], cuts: Cuts) -> Vec<u
         let areas = s.bone_areas();
         for (b, bone) in s.bones.iter().enumerate() {
             let values = &levels[bone.level.min(levels.len() - 1)].values;
-            bone_cuts[b] = profile_cuts(mesh, values, &areas[b], PROFILE_DEPTH);
+            bone_cuts[b] = profile_cuts(mesh, values, &areas[b], PROFILE_DEPTH, creases);
         }
     }
     let mut first_item = Vec::with_capacity(s.bones.len());
@@ -1307,12 +1338,63 @@ fn numbered_in_order<T: std::hash::Hash + Eq>(items: impl Iterator<Item = T>) ->
         .collect()
 }
 
+/// The mesh's concave creases: edges whose two faces meet at a valley (the far vertex of
+/// one face lies on the outer side of the other's plane) with normals more than
+/// [`CREASE_ANGLE`] apart — a step's inner corner, a groove. Returned as vertex pairs.
+fn concave_creases(mesh: &TriMesh) -> Vec<(u32, u32)> {
+    use crate::mesh::{cross, dot, norm, sub};
+    let p = &mesh.positions;
+    let normal = |f: &[u32; 3]| {
+        let n = cross(
+            sub(p[f[1] as usize], p[f[0] as usize]),
+            sub(p[f[2] as usize], p[f[0] as usize]),
+        );
+        let l = norm(n);
+        (l > 0.0).then(|| [n[0] / l, n[1] / l, n[2] / l])
+    };
+    let cos_limit = CREASE_ANGLE.to_radians().cos();
+    // Each undirected edge's first face and that face's third vertex.
+    let mut first: std::collections::HashMap<(u32, u32), (usize, u32)> =
+        std::collections::HashMap::with_capacity(mesh.faces.len() * 2);
+    let mut creases = Vec::new();
+    for (fi, f) in mesh.faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b, c) = (f[k], f[(k + 1) % 3], f[(k + 2) % 3]);
+            let key = (a.min(b), a.max(b));
+            match first.remove(&key) {
+                None => {
+                    first.insert(key, (fi, c));
+                }
+                Some((g, d)) => {
+                    let (Some(n1), Some(n2)) = (normal(&mesh.faces[g]), normal(f)) else {
+                        continue;
+                    };
+                    // Valley: this face's third vertex above the other face's plane.
+                    let valley = dot(n1, sub(p[c as usize], p[a as usize])) > 0.0
+                        && dot(n2, sub(p[d as usize], p[a as usize])) > 0.0;
+                    if valley && dot(n1, n2) < cos_limit {
+                        creases.push(key);
+                    }
+                }
+            }
+        }
+    }
+    creases
+}
+
 /// Neighbouring segments whose common boundary is not concave are joined, the least concave
 /// pair first, until every boundary left lies at least `salience` of its own radius inside
 /// the convex hull of its two segments ([`JOIN_CONCAVITY`]). The hull is its support
 /// function in 162 directions (an outer approximation), so two segments' hull is the max of
-/// two vectors; labels are renumbered in order of first face.
-fn join_across_convex_boundaries(mesh: &TriMesh, labels: &mut [u32], salience: f64) {
+/// two vectors. A boundary whose vertices lie on concave creases (`on_crease`) for
+/// [`CREASE_FRACTION`] of them is never joined: a sharp step is a part boundary however
+/// shallow. Labels are renumbered in order of first face.
+fn join_across_convex_boundaries(
+    mesh: &TriMesh,
+    labels: &mut [u32],
+    salience: f64,
+    on_crease: &[bool],
+) {
     use std::collections::{BTreeMap, BTreeSet};
     let dirs: Vec<[f64; 3]> = crate::mesh::icosphere(2)
         .positions
@@ -1349,6 +1431,10 @@ fn join_across_convex_boundaries(mesh: &TriMesh, labels: &mut [u32], salience: f
     }
     // Depth of a boundary inside the two segments' hull, in boundary radii.
     let concavity = |a: usize, b: usize, verts: &[usize], support: &[Vec<f64>]| {
+        let along = verts.iter().filter(|&&v| on_crease[v]).count();
+        if along as f64 >= CREASE_FRACTION * verts.len() as f64 {
+            return f64::INFINITY;
+        }
         let mut depth: Vec<f64> = verts
             .iter()
             .map(|&v| {
@@ -1510,9 +1596,17 @@ fn level_set_centre(
 /// each s it is compared with the mean of r at h before and after, for windows h of 1, 2, 4
 /// and 8 local radii that fit inside the bone (windows that scale with the part, so the
 /// rule has no length unit); a cut goes where the largest such excess is a local maximum of
-/// at least `depth` times r and no deeper cut is within a radius. Returns the cuts' level
-/// values, ascending.
-fn profile_cuts(mesh: &TriMesh, values: &[f64], area: &[u32], depth: f64) -> Vec<f64> {
+/// at least `depth` times r and no deeper cut is within a radius. Before those, a cut goes
+/// along every level set that concave `creases` cover for [`CREASE_FRACTION`] of its
+/// length (sharp steps too shallow for the profile: a shaft's shoulders), at the creases'
+/// mean value. Returns the cuts' level values, ascending.
+fn profile_cuts(
+    mesh: &TriMesh,
+    values: &[f64],
+    area: &[u32],
+    depth: f64,
+    creases: &[(u32, u32)],
+) -> Vec<f64> {
     const SAMPLES: usize = 128;
     if area.len() < 16 {
         return Vec::new();
@@ -1582,17 +1676,66 @@ fn profile_cuts(mesh: &TriMesh, values: &[f64], area: &[u32], depth: f64) -> Vec
                 .fold(f64::NEG_INFINITY, f64::max)
         })
         .collect();
-    let mut candidates: Vec<usize> = (1..n - 1)
+    // Crease rings: level sets along which concave creases run for much of their length
+    // (a step's inner corner, however shallow). Each crease edge counts at its mean value,
+    // in bins of the sample spacing; a level set gathers its own bin and the two beside it.
+    let bin_width = (hi - lo) / SAMPLES as f64;
+    let bin_of = |y: f64| (((y - lo) / bin_width).max(0.0) as usize).min(SAMPLES - 1);
+    let (mut crease_length, mut crease_moment) = (vec![0.0; SAMPLES], vec![0.0; SAMPLES]);
+    for &(a, b) in creases {
+        if !(inside.contains(&a) && inside.contains(&b)) {
+            continue;
+        }
+        let y = 0.5 * (values[a as usize] + values[b as usize]);
+        let len = crate::mesh::norm(crate::mesh::sub(
+            mesh.positions[a as usize],
+            mesh.positions[b as usize],
+        ));
+        crease_length[bin_of(y)] += len;
+        crease_moment[bin_of(y)] += len * y;
+    }
+    // (fraction of the level set on creases, the creases' mean value) per profile point.
+    let along: Vec<(f64, f64)> = (0..n)
+        .map(|k| {
+            let bin = bin_of(profile[k].0);
+            let bins = bin.saturating_sub(1)..(bin + 2).min(SAMPLES);
+            let len: f64 = crease_length[bins.clone()].iter().sum();
+            let moment: f64 = crease_moment[bins].iter().sum();
+            let perimeter = 2.0 * std::f64::consts::PI * r[k];
+            if len > 0.0 && perimeter > 0.0 {
+                (len / perimeter, moment / len)
+            } else {
+                (0.0, profile[k].0)
+            }
+        })
+        .collect();
+    let mut rings: Vec<usize> = (0..n)
+        .filter(|&k| {
+            let f = along[k].0;
+            f >= CREASE_FRACTION
+                && (k == 0 || f >= along[k - 1].0)
+                && (k + 1 == n || f > along[k + 1].0)
+        })
+        .collect();
+    rings.sort_by(|&a, &b| along[b].0.total_cmp(&along[a].0));
+    let mut profile_bends: Vec<usize> = (1..n - 1)
         .filter(|&k| excess[k] >= depth && excess[k] >= excess[k - 1] && excess[k] > excess[k + 1])
         .collect();
-    candidates.sort_by(|&a, &b| excess[b].total_cmp(&excess[a]));
+    profile_bends.sort_by(|&a, &b| excess[b].total_cmp(&excess[a]));
+    // Creases first (where one is, the boundary is), then the deepest bends; no cut within a
+    // radius of another.
     let mut cuts: Vec<usize> = Vec::new();
-    for k in candidates {
+    let mut out: Vec<f64> = Vec::new();
+    let candidates = rings
+        .into_iter()
+        .map(|k| (k, along[k].1))
+        .chain(profile_bends.into_iter().map(|k| (k, profile[k].0)));
+    for (k, value) in candidates {
         if cuts.iter().all(|&c| (s[c] - s[k]).abs() > r[c].max(r[k])) {
             cuts.push(k);
+            out.push(value);
         }
     }
-    let mut out: Vec<f64> = cuts.into_iter().map(|k| profile[k].0).collect();
     out.sort_by(f64::total_cmp);
     out
 }
@@ -1771,13 +1914,30 @@ mod tests {
             .collect()
     }
 
+    /// The icosahedron's edges are convex (normals 41.8° apart): no creases; turned inside
+    /// out every edge is a valley of 41.8° > 30°, so every one is.
+    #[test]
+    fn creases_are_the_concave_sharp_edges() {
+        let mut m = crate::mesh::icosphere(0);
+        assert!(concave_creases(&m).is_empty());
+        for f in &mut m.faces {
+            f.swap(1, 2);
+        }
+        assert_eq!(concave_creases(&m).len(), 30);
+    }
+
     #[test]
     fn cuts_across_a_convex_surface_are_joined_and_a_neck_is_kept() {
         // A sphere cut anywhere: every boundary lies on the hull, one segment is left.
         let sphere = crate::mesh::icosphere(4);
         for (z0, three) in [(0.0, false), (0.6, false), (0.3, true)] {
             let mut labels = sphere_halves(&sphere, z0, three);
-            join_across_convex_boundaries(&sphere, &mut labels, JOIN_CONCAVITY);
+            join_across_convex_boundaries(
+                &sphere,
+                &mut labels,
+                JOIN_CONCAVITY,
+                &vec![false; sphere.positions.len()],
+            );
             assert!(labels.iter().all(|&l| l == 0), "z0 = {z0}: {labels:?}");
         }
         // Two spheres joined by a neck a third as wide, cut at the neck: the boundary lies
@@ -1791,7 +1951,12 @@ mod tests {
         }
         let mut labels = sphere_halves(&dumbbell, 0.0, false);
         let before = labels.clone();
-        join_across_convex_boundaries(&dumbbell, &mut labels, JOIN_CONCAVITY);
+        join_across_convex_boundaries(
+            &dumbbell,
+            &mut labels,
+            JOIN_CONCAVITY,
+            &vec![false; dumbbell.positions.len()],
+        );
         // The same two parts (renumbered in order of first face).
         let first = before[0];
         assert!(
