@@ -190,11 +190,13 @@ impl<'m> BlockOrtho<'m> {
     /// block's projection on all of `v` is then rounding (~1e-14), so one projection and one
     /// subtraction over `v` leave the block orthogonal without the confirming projection
     /// that classical Gram–Schmidt from scratch needs (DGKS: nothing cancels). And where that
-    /// projection is already below [`ORTHOGONAL`] (most blocks: 1e-14..1e-13 measured), the
-    /// subtraction is skipped, so the block costs one read of `v`, not two; the basis then
-    /// stays orthogonal to 1e-13 per column pair, the bar the confirmed passes stop at, and
-    /// the projection is measured afresh for every block, so a loss that grows (converged
-    /// Ritz vectors leaking back in) is caught and removed. A wrong `local_from` costs
+    /// projection is already below [`ORTHOGONAL`], the subtraction is skipped, so the block
+    /// costs one read of `v`, not two; the basis then stays orthogonal to 1e-13 per column
+    /// pair, the bar the confirmed passes stop at. The projection is measured afresh for
+    /// every block, so a loss that grows is caught and removed: a block after a subtracted
+    /// one leaks only rounding (1e-14..1e-13), the next inherits that leak amplified by the
+    /// converging directions (1e-12..1e-11) and is subtracted — 31% of the blocks skip on a
+    /// 14k-vertex mesh at k = 128, 44% on 41k at k = 300 (measured). A wrong `local_from` costs
     /// passes, not accuracy: a large remainder gets confirmed passes until the loss of
     /// orthogonality is below [`ORTHOGONAL`].
     ///
