@@ -49,10 +49,11 @@ fn run_adf(binary: &Path, case: &Case, threads: usize) -> Option<Value> {
 fn json_output(mut cmd: Command, case: &Case, what: &str) -> Option<Value> {
     let o = cmd.output().ok()?;
     if !o.status.success() {
+        let stderr = String::from_utf8_lossy(&o.stderr);
         eprintln!(
             "{}: {what} failed: {}",
             case.name,
-            String::from_utf8_lossy(&o.stderr)
+            stderr.lines().next().unwrap_or("")
         );
         return None;
     }
@@ -201,7 +202,7 @@ fn main() {
         if single { "1" } else { "all" }
     );
     if repeat > 1 {
-        println!("adf times: median of {repeat} runs");
+        println!("adf times: median of {repeat} runs (of an even count, the slower middle one)");
     }
     if let Some(b) = &baseline {
         println!("baseline: {} (alternating with ours)", b.display());
