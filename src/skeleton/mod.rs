@@ -1340,10 +1340,18 @@ fn numbered_in_order<T: std::hash::Hash + Eq>(items: impl Iterator<Item = T>) ->
 
 /// The mesh's concave creases: edges whose two faces meet at a valley (the far vertex of
 /// one face lies on the outer side of the other's plane) with normals more than
-/// [`CREASE_ANGLE`] apart — a step's inner corner, a groove. Returned as vertex pairs.
+/// [`CREASE_ANGLE`] apart — a step's inner corner, a groove. Which side is outside comes
+/// from the sign of the enclosed volume, so an inside-out mesh gives the same creases.
+/// Returned as vertex pairs.
 fn concave_creases(mesh: &TriMesh) -> Vec<(u32, u32)> {
     use crate::mesh::{cross, dot, norm, sub};
     let p = &mesh.positions;
+    let volume: f64 = mesh
+        .faces
+        .iter()
+        .map(|f| dot(p[f[0] as usize], cross(p[f[1] as usize], p[f[2] as usize])))
+        .sum();
+    let outside = if volume < 0.0 { -1.0 } else { 1.0 };
     let normal = |f: &[u32; 3]| {
         let n = cross(
             sub(p[f[1] as usize], p[f[0] as usize]),
@@ -1370,8 +1378,8 @@ fn concave_creases(mesh: &TriMesh) -> Vec<(u32, u32)> {
                         continue;
                     };
                     // Valley: this face's third vertex above the other face's plane.
-                    let valley = dot(n1, sub(p[c as usize], p[a as usize])) > 0.0
-                        && dot(n2, sub(p[d as usize], p[a as usize])) > 0.0;
+                    let valley = outside * dot(n1, sub(p[c as usize], p[a as usize])) > 0.0
+                        && outside * dot(n2, sub(p[d as usize], p[a as usize])) > 0.0;
                     if valley && dot(n1, n2) < cos_limit {
                         creases.push(key);
                     }
@@ -1914,16 +1922,27 @@ mod tests {
             .collect()
     }
 
-    /// The icosahedron's edges are convex (normals 41.8° apart): no creases; turned inside
-    /// out every edge is a valley of 41.8° > 30°, so every one is.
+    /// The icosahedron's edges are convex (normals 41.8° apart): no creases. With one
+    /// vertex pushed in through the centre (to −0.2 of its position), its five edges are
+    /// valleys sharper than 30° and the only creases — the same with the mesh turned inside
+    /// out.
     #[test]
     fn creases_are_the_concave_sharp_edges() {
         let mut m = crate::mesh::icosphere(0);
         assert!(concave_creases(&m).is_empty());
+        m.positions[0] = m.positions[0].map(|x| -0.2 * x);
+        let spokes = |m: &TriMesh| {
+            let mut c = concave_creases(m);
+            c.sort_unstable();
+            c
+        };
+        let found = spokes(&m);
+        assert_eq!(found.len(), 5, "{found:?}");
+        assert!(found.iter().all(|&(a, _)| a == 0), "{found:?}");
         for f in &mut m.faces {
             f.swap(1, 2);
         }
-        assert_eq!(concave_creases(&m).len(), 30);
+        assert_eq!(spokes(&m), found);
     }
 
     #[test]
