@@ -47,18 +47,22 @@ def test_ctrl_c_interrupts_a_long_solve_promptly(sphere6):
     V, F = sphere6
     sent: list[float] = []
 
-    def interrupt():
-        time.sleep(0.7)
+    # A real SIGINT 0.7 s into the solve, sent by a timer signal's handler rather than by a
+    # thread: a thread can be kept from the GIL or a core for seconds on a loaded machine.
+    def interrupt(signum, frame):
         sent.append(time.perf_counter())
         os.kill(os.getpid(), signal.SIGINT)
 
+    previous = signal.signal(signal.SIGALRM, interrupt)
     start = time.perf_counter()
-    t = threading.Thread(target=interrupt)
-    t.start()
-    with pytest.raises(KeyboardInterrupt):
-        adf.eigen(V, F, 600)  # tens of seconds uninterrupted on a 2-core machine
-    stopped = time.perf_counter()
-    t.join()
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.7)
+        with pytest.raises(KeyboardInterrupt):
+            adf.eigen(V, F, 600)  # tens of seconds uninterrupted on a 2-core machine
+        stopped = time.perf_counter()
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
     assert sent, "the interrupt must arrive during the solve"
     assert stopped - sent[0] < 1.5, f"took {stopped - sent[0]:.2f} s to stop"
     assert stopped - start < 5
