@@ -54,6 +54,9 @@ def test_ctrl_c_interrupts_a_long_solve_promptly(sphere6):
         os.kill(os.getpid(), signal.SIGINT)
 
     previous = signal.signal(signal.SIGALRM, interrupt)
+    # Python's own Ctrl-C handler, which a process started in the background (SIGINT
+    # ignored, as `cmd &` in a script does) would not have installed.
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     start = time.perf_counter()
     try:
         signal.setitimer(signal.ITIMER_REAL, 0.7)
@@ -63,6 +66,7 @@ def test_ctrl_c_interrupts_a_long_solve_promptly(sphere6):
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+        signal.signal(signal.SIGINT, previous_int)
     assert sent, "the interrupt must arrive during the solve"
     assert stopped - sent[0] < 1.5, f"took {stopped - sent[0]:.2f} s to stop"
     assert stopped - start < 5
