@@ -250,7 +250,7 @@ impl<'m> BlockOrtho<'m> {
                 let local = from > 0 && bad.is_empty();
                 from = 0;
                 sub = self.sweep(v, w.rb_mut(), None, true).0;
-                let size = (0..b).map(|c| sub.col(c).norm_max()).fold(0.0, f64::max);
+                let size = largest(sub.as_ref());
                 if local && size < ORTHOGONAL {
                     // Already orthogonal to the tolerance the confirmed passes stop at: the
                     // subtraction (a second read of v) would change nothing that matters.
@@ -264,16 +264,20 @@ impl<'m> BlockOrtho<'m> {
             }
             let c = &c_raw * &t;
             // On normalised columns c is the remaining loss of orthogonality.
-            let loss = (0..c.ncols())
-                .map(|j| c.col(j).norm_max())
-                .fold(0.0, f64::max);
-            if loss < ORTHOGONAL {
+            if largest(c.as_ref()) < ORTHOGONAL {
                 break;
             }
             sub = c;
         }
         (coef, r)
     }
+}
+
+/// The largest entry of `m` in absolute value.
+fn largest(m: MatRef<'_, f64>) -> f64 {
+    (0..m.ncols())
+        .map(|j| m.col(j).norm_max())
+        .fold(0.0, f64::max)
 }
 
 #[cfg(test)]
@@ -305,12 +309,7 @@ mod tests {
         mass_apply(mass, w, mw.as_mut());
         let c = v.transpose() * &mw;
         let g = w.transpose() * &mw - Mat::<f64>::identity(w.ncols(), w.ncols());
-        let max = |m: &Mat<f64>| {
-            (0..m.ncols())
-                .map(|j| m.col(j).norm_max())
-                .fold(0.0, f64::max)
-        };
-        (max(&c), max(&g))
+        (largest(c.as_ref()), largest(g.as_ref()))
     }
 
     /// A block coupled to the last two blocks of the basis (what the Lanczos recurrence
@@ -341,9 +340,7 @@ mod tests {
             assert!(overlap < 1e-13, "leak {leak:e}: overlap {overlap:e}");
             assert!(gram < 1e-13, "leak {leak:e}: wᵀMw − I {gram:e}");
             let rebuilt = v.as_ref() * &coef + &after * &r;
-            let err = (0..b)
-                .map(|c| (rebuilt.col(c) - before.col(c)).norm_max())
-                .fold(0.0, f64::max);
+            let err = largest((rebuilt - &before).as_ref());
             // The skipped leak is the only part coef does not hold.
             assert!(
                 err < 1e-12 + j as f64 * leak.min(ORTHOGONAL),
