@@ -1403,16 +1403,16 @@ fn join_across_convex_boundaries(
     salience: f64,
     on_crease: &[bool],
 ) {
+    use crate::mesh::{dot, norm, sub};
     use std::collections::{BTreeMap, BTreeSet};
     let dirs: Vec<[f64; 3]> = crate::mesh::icosphere(2)
         .positions
         .iter()
-        .map(|p| {
-            let n = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-            [p[0] / n, p[1] / n, p[2] / n]
+        .map(|&p| {
+            let n = norm(p);
+            p.map(|x| x / n)
         })
         .collect();
-    let dot = |d: &[f64; 3], x: &[f64; 3]| d[0] * x[0] + d[1] * x[1] + d[2] * x[2];
     let count = labels.iter().map(|&l| l as usize + 1).max().unwrap_or(0);
     let mut support = vec![vec![f64::NEG_INFINITY; dirs.len()]; count];
     // Segments meeting at each vertex.
@@ -1421,8 +1421,8 @@ fn join_across_convex_boundaries(
         let l = labels[i] as usize;
         for &v in f {
             at[v as usize].insert(l);
-            let x = &mesh.positions[v as usize];
-            for (k, d) in dirs.iter().enumerate() {
+            let x = mesh.positions[v as usize];
+            for (k, &d) in dirs.iter().enumerate() {
                 support[l][k] = support[l][k].max(dot(d, x));
             }
         }
@@ -1446,10 +1446,10 @@ fn join_across_convex_boundaries(
         let mut depth: Vec<f64> = verts
             .iter()
             .map(|&v| {
-                let x = &mesh.positions[v];
+                let x = mesh.positions[v];
                 dirs.iter()
                     .enumerate()
-                    .map(|(k, d)| support[a][k].max(support[b][k]) - dot(d, x))
+                    .map(|(k, &d)| support[a][k].max(support[b][k]) - dot(d, x))
                     .fold(f64::INFINITY, f64::min)
             })
             .collect();
@@ -1465,8 +1465,8 @@ fn join_across_convex_boundaries(
         let radius = (verts
             .iter()
             .map(|&v| {
-                let x = &mesh.positions[v];
-                (x[0] - c[0]).powi(2) + (x[1] - c[1]).powi(2) + (x[2] - c[2]).powi(2)
+                let d = sub(mesh.positions[v], c);
+                dot(d, d)
             })
             .sum::<f64>()
             / n)
