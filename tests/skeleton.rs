@@ -471,3 +471,33 @@ fn segments_end_at_a_neck_and_a_step_but_not_on_a_plain_spindle() {
         );
     }
 }
+
+/// A neck in the middle of a shape is where the ADF has its minimum: the Reeb graph puts a
+/// valley joint there (two bones rising from it) and §5.5 joins its two bones into one
+/// segment. The default keeps the two halves apart at the neck (the minima rule), and still
+/// joins a plain spindle's convex waist (the test above).
+#[test]
+fn a_neck_at_the_field_minimum_divides_a_dumbbell() {
+    let dumbbell = spindle(|x| 1.0 - 0.6 * (-(x / 0.4).powi(2)).exp());
+    let ours = analyse(&dumbbell, &SkeletonOptions::default());
+    let (low, high) = labels_beyond(&dumbbell, &ours.face_labels, -0.5, 0.5);
+    eprintln!(
+        "segments {}: labels below x = -0.5: {low:?}, above x = 0.5: {high:?}",
+        ours.segments
+    );
+    assert!(
+        low.iter().all(|l| !high.contains(l)),
+        "a segment spans the neck: {low:?} vs {high:?}"
+    );
+    // Each half is one part: no cut on the convex bells.
+    assert_eq!(
+        (low.len(), high.len()),
+        (1, 1),
+        "each half one segment: {low:?} vs {high:?}"
+    );
+    let paper = SkeletonOptions {
+        cuts: skeleton::Cuts::Paper,
+        ..Default::default()
+    };
+    assert_eq!(analyse(&dumbbell, &paper).segments, 1, "§5.5: one segment");
+}

@@ -102,15 +102,17 @@ def test_skeleton_object_and_evaluate(spot):
     with pytest.raises(ValueError, match="--limb-ends must be tip or paper"):
         adf.skeleton(V, F, limb_ends="tips")
     # The paper's cuts keep a bone one segment; profile cuts only add cuts along bones;
-    # the default ("concave") only joins profile segments: each a coarsening of the last.
+    # the default ("concave") joins profile segments, and leaves a valley joint (two bones
+    # rising from it: spot's neck) to that join instead of joining its bones first.
     paper = adf.segment(V, F, levels=2, cuts="paper")
     profile = adf.segment(V, F, levels=2, cuts="profile")
     concave = s.face_labels
     assert len(np.unique(paper)) <= len(np.unique(profile))
     assert len(np.unique(concave)) <= len(np.unique(profile))
-    # Every default segment is a union of profile segments.
-    for label in np.unique(profile):
-        assert len(np.unique(concave[profile == label])) == 1
+    # A profile segment lies in one default segment, or is split at its valley joint (the
+    # joint area and the two bones at most).
+    split = [len(np.unique(concave[profile == label])) for label in np.unique(profile)]
+    assert max(split) <= 3 and sum(n > 1 for n in split) <= 1, split
 
 
 def test_skeleton_needs_a_closed_surface():

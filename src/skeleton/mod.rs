@@ -80,10 +80,11 @@ pub enum Cuts {
     Profile,
     /// The default: [`Cuts::Profile`] and cuts along concave crease rings (level sets that
     /// run along sharp concave edges for half their length, see [`CREASE_ANGLE`]: a step's
-    /// inner corner, however shallow), then neighbouring segments whose common boundary is
-    /// neither concave (see [`JOIN_CONCAVITY`]) nor on a crease are joined — both halves of
-    /// the minima rule (Hoffman & Richards): part boundaries lie in concavities, and only
-    /// there.
+    /// inner corner, however shallow), and the two bones of a valley joint (both rising from
+    /// it: the field's minimum between two parts) not joined through it in advance; then
+    /// neighbouring segments whose common boundary is neither concave (see
+    /// [`JOIN_CONCAVITY`]) nor on a crease are joined — both halves of the minima rule
+    /// (Hoffman & Richards): part boundaries lie in concavities, and only there.
     #[default]
     Concave,
 }
@@ -1303,6 +1304,15 @@ fn segment(
             .filter(|&b| s.bones[b].from == NodeRef::Joint(j))
             .collect();
         let degree = parents.len() + children.len();
+        // A valley joint — two bones rising from it: the field's minimum between two parts
+        // (the bridge of a glasses frame, a bust's neck between head and shoulders, the neck
+        // of a dumbbell; also the waist of an ellipsoid) — stays a segment of its own here,
+        // and the minima rule of the concave join decides whether the parts meet there (a
+        // neck) or not (a convex waist is joined). Where the field passes through a joint
+        // (one bone in, one out), the joint is a piece of one limb, joined as in §5.5.
+        if cuts == Cuts::Concave && degree == 2 && children.len() == 2 {
+            continue;
+        }
         if degree == 2 || degree == 1 {
             for &b in &parents {
                 uf.union(j, high(b));
