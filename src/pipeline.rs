@@ -480,20 +480,10 @@ impl SkeletonResult<'_> {
     /// label); `u32::MAX` for vertices no kept face uses.
     pub fn vertex_labels_in_input_numbering(&self) -> Vec<u32> {
         let p = self.prepared;
-        let labels = &self.analysis.face_labels;
-        let mut counts: Vec<Vec<(u32, u32)>> = vec![Vec::new(); p.mesh.num_vertices()];
-        for (f, tri) in p.mesh.faces.iter().enumerate() {
-            for &v in tri {
-                let c = &mut counts[v as usize];
-                match c.iter_mut().find(|(l, _)| *l == labels[f]) {
-                    Some(e) => e.1 += 1,
-                    None => c.push((labels[f], 1)),
-                }
-            }
-        }
         let mut out = vec![u32::MAX; p.input_vertices];
-        for (v, c) in counts.iter().enumerate() {
-            if let Some(&(l, _)) = c.iter().max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0))) {
+        let labels = crate::output::vertex_labels(&p.mesh, &self.analysis.face_labels);
+        for (v, l) in labels.into_iter().enumerate() {
+            if l != u32::MAX {
                 out[p.vertex_origin[v] as usize] = l;
             }
         }

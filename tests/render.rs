@@ -617,3 +617,72 @@ fn the_cpu_rasteriser_is_the_gpu_one_twin() {
         }
     }
 }
+
+/// Length of the edges whose two faces have different labels.
+fn boundary_length(m: &adf::mesh::TriMesh, labels: &[u32]) -> f64 {
+    let mut faces_of: std::collections::HashMap<(u32, u32), Vec<usize>> = Default::default();
+    for (f, t) in m.faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            faces_of.entry((a.min(b), a.max(b))).or_default().push(f);
+        }
+    }
+    faces_of
+        .iter()
+        .filter(|(_, fs)| fs.len() == 2 && labels[fs[0]] != labels[fs[1]])
+        .map(|(&(a, b), _)| {
+            let (p, q) = (m.positions[a as usize], m.positions[b as usize]);
+            (0..3).map(|k| (p[k] - q[k]).powi(2)).sum::<f64>().sqrt()
+        })
+        .sum()
+}
+
+/// Pictures draw a segment boundary along the level set it comes from, not as the staircase
+/// of whole faces that one label per face makes: a sphere labelled by the face majority of
+/// z > 0.3 has a boundary of mesh edges far longer than the circle z = 0.3; split at the
+/// boundary it is as long as the circle (within 3%) and lies within half an edge of it. The
+/// split keeps the surface (its area) and both segments.
+#[test]
+fn segment_boundaries_are_split_along_the_level_set_not_drawn_as_staircases() {
+    let s = adf::mesh::icosphere(4);
+    let labels: Vec<u32> = s
+        .faces
+        .iter()
+        .map(|t| {
+            (t.iter()
+                .filter(|&&v| s.positions[v as usize][2] > 0.3)
+                .count()
+                >= 2) as u32
+        })
+        .collect();
+    let circle = 2.0 * std::f64::consts::PI * (1.0f64 - 0.3 * 0.3).sqrt();
+    let staircase = boundary_length(&s, &labels);
+    let (split, split_labels) = adf::output::split_at_segment_boundaries(&s, &labels);
+    let smooth = boundary_length(&split, &split_labels);
+    eprintln!("circle {circle:.3}, face boundary {staircase:.3}, split boundary {smooth:.3}");
+    assert!(staircase > 1.15 * circle, "{staircase} vs {circle}");
+    assert!((smooth / circle - 1.0).abs() < 0.03, "{smooth} vs {circle}");
+    assert!((split.area() / s.area() - 1.0).abs() < 1e-12);
+    // And it lies on the level set: its points' mean distance from z = 0.3, against the
+    // mesh's edge length.
+    let crossing = &split.positions[s.num_vertices()..];
+    let off = crossing.iter().map(|p| (p[2] - 0.3).abs()).sum::<f64>() / crossing.len() as f64;
+    let edges: Vec<f64> = s
+        .faces
+        .iter()
+        .map(|t| {
+            let (p, q) = (s.positions[t[0] as usize], s.positions[t[1] as usize]);
+            (0..3).map(|k| (p[k] - q[k]).powi(2)).sum::<f64>().sqrt()
+        })
+        .collect();
+    let edge = edges.iter().sum::<f64>() / edges.len() as f64;
+    eprintln!("mean |z - 0.3| {off:.4}, mean edge {edge:.4}");
+    assert!(off < 0.5 * edge, "{off} vs {edge}");
+    assert_eq!(split_labels.len(), split.num_faces());
+    assert!(split_labels.contains(&0) && split_labels.contains(&1));
+    // A picture of it: the renderer draws the split mesh.
+    let img = Renderer::cpu()
+        .render(&s, &Colouring::Segments(labels), None, &plain_options())
+        .unwrap();
+    assert!(count(&img, |p| p[3] > 0) > 0);
+}

@@ -499,11 +499,20 @@ fn prepare(
         }
         Colouring::Plain => (2.0, (0.0, 1.0), None),
     };
+    // Segments are drawn on the mesh split along their boundaries (no staircases).
+    let split;
+    let (mesh, face_segment) = match colouring {
+        Colouring::Segments(l) => {
+            split = crate::output::split_at_segment_boundaries(mesh, l);
+            (&split.0, Some(&split.1))
+        }
+        _ => (mesh, None),
+    };
     let normals = mesh.vertex_normals();
     let mut vertices = Vec::with_capacity(3 * mesh.num_faces());
     for (fi, f) in mesh.faces.iter().enumerate() {
-        let colour = match colouring {
-            Colouring::Segments(l) => {
+        let colour = match face_segment {
+            Some(l) => {
                 let c = crate::output::segment_colour(l[fi]);
                 [
                     c[0] as f32 / 255.0,
