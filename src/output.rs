@@ -263,20 +263,20 @@ pub fn vertex_labels(mesh: &TriMesh, face_labels: &[u32]) -> Vec<u32> {
 
 /// The mesh with every face that segment boundaries cross split along them, and a label per
 /// new face, for pictures: one label per face makes a boundary a staircase of whole faces;
-/// here it runs through the midpoints of the edges whose ends lie in different segments
-/// (and a face's centroid where three meet) — the contour of the vertices' segments, within
-/// half an edge of the level set or crease it came from. Vertices keep their indices, and
-/// midpoints are shared by the split faces on both sides. A face none of whose vertices is
+/// here it crosses every edge whose ends lie in different segments once (and a face's
+/// centroid where three meet) — the contour of the vertices' segments, smoothed along the
+/// crossed edges, within half an edge of the level set or crease it came from. Vertices keep
+/// their indices, and crossing points are shared by the split faces on both sides. A face none of whose vertices is
 /// in its own segment (a segment a face or two wide) is kept whole with its label (beside a
 /// split face that leaves a T-junction, harmless in a picture).
 pub fn split_at_segment_boundaries(mesh: &TriMesh, face_labels: &[u32]) -> (TriMesh, Vec<u32>) {
     use std::collections::HashMap;
     let at = vertex_labels(mesh, face_labels);
     let mut positions = mesh.positions.clone();
+    let key = |a: u32, b: u32| (a.min(b), a.max(b));
     let mut midpoint: HashMap<(u32, u32), u32> = HashMap::new();
     let mut mid = |a: u32, b: u32, positions: &mut Vec<[f64; 3]>| -> u32 {
-        let key = (a.min(b), a.max(b));
-        *midpoint.entry(key).or_insert_with(|| {
+        *midpoint.entry(key(a, b)).or_insert_with(|| {
             let (p, q) = (positions[a as usize], positions[b as usize]);
             positions.push([0, 1, 2].map(|k| 0.5 * (p[k] + q[k])));
             (positions.len() - 1) as u32
@@ -285,7 +285,6 @@ pub fn split_at_segment_boundaries(mesh: &TriMesh, face_labels: &[u32]) -> (TriM
     let (mut faces, mut labels) = (Vec::with_capacity(mesh.num_faces()), Vec::new());
     // The boundary's neighbours of each crossing point (edge) in the faces split in two.
     let mut along: HashMap<(u32, u32), Vec<(u32, u32)>> = HashMap::new();
-    let key = |a: u32, b: u32| (a.min(b), a.max(b));
     for (f, &own) in mesh.faces.iter().zip(face_labels) {
         let l = f.map(|v| at[v as usize]);
         if l[0] == l[1] && l[1] == l[2] {

@@ -472,11 +472,12 @@ def skeleton(
     improvement joint (§5.3). ``cuts="profile"`` also ends segments where a bone's
     cross-section bends inward (a neck, the inner corner of a step); ``cuts="concave"``
     (default) does that, also cuts along rings of sharp concave creases (a shaft's shallow
-    steps), and then joins neighbouring segments whose common boundary is neither concave
-    (deep inside the two parts' convex hull) nor on a crease (a cut across a smooth wall or
-    along a convex rim is joined); ``"paper"`` keeps a bone one segment (§5.5). Returns a
-    :class:`Skeleton`. Solver options as for :func:`eigen`; open or non-manifold meshes are a
-    ``ValueError``.
+    steps), keeps valley joints (the field's minimum between two parts: a bust's neck, the
+    bridge of glasses) apart, and then joins neighbouring segments whose common boundary is
+    neither concave (deep inside the two parts' convex hull) nor on a crease (a cut across a
+    smooth wall or along a convex rim is joined); ``"paper"`` keeps a bone one segment
+    (§5.5). Returns a :class:`Skeleton`. Solver options as for :func:`eigen`; open or
+    non-manifold meshes are a ``ValueError``.
     """
     v, f = _vertices(vertices), _faces(faces)
     opts = _options(

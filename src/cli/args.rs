@@ -159,7 +159,8 @@ pub struct SkeletonArgs {
     /// several maxima — is that bone's tip) or paper (it stays an improvement joint, §5.3).
     #[arg(long, default_value = "tip")]
     pub limb_ends: String,
-    /// concave (profile cuts and cuts along concave crease rings, then neighbouring segments
+    /// concave (profile cuts, cuts along concave crease rings and valley joints — where the
+    /// field's minimum lies between two parts — kept apart, then neighbouring segments
     /// whose boundary is neither concave — deep inside the two parts' convex hull — nor on a
     /// crease are joined), profile (segments also end
     /// where a bone's cross-section bends inward: a neck, the inner corner of a step) or
