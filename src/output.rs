@@ -270,6 +270,7 @@ pub fn vertex_labels(mesh: &TriMesh, face_labels: &[u32]) -> Vec<u32> {
 /// in its own segment (a segment a face or two wide) is kept whole with its label (beside a
 /// split face that leaves a T-junction, harmless in a picture).
 pub fn split_at_segment_boundaries(mesh: &TriMesh, face_labels: &[u32]) -> (TriMesh, Vec<u32>) {
+    use crate::mesh::{dot, sub};
     use std::collections::HashMap;
     let at = vertex_labels(mesh, face_labels);
     let mut positions = mesh.positions.clone();
@@ -352,11 +353,11 @@ pub fn split_at_segment_boundaries(mesh: &TriMesh, face_labels: &[u32]) -> (TriM
                     positions[midpoint[&n[0]] as usize],
                     positions[midpoint[&n[1]] as usize],
                 );
-                let target = [0, 1, 2].map(|k| 0.5 * (u[k] + w[k]) - p[k]);
-                let d = [0, 1, 2].map(|k| q[k] - p[k]);
-                let dd: f64 = d.iter().map(|x| x * x).sum();
+                let target = sub([0, 1, 2].map(|k| 0.5 * (u[k] + w[k])), p);
+                let d = sub(q, p);
+                let dd = dot(d, d);
                 let s = if dd > 0.0 {
-                    ((0..3).map(|k| target[k] * d[k]).sum::<f64>() / dd).clamp(0.1, 0.9)
+                    (dot(target, d) / dd).clamp(0.1, 0.9)
                 } else {
                     0.5
                 };
