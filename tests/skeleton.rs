@@ -425,6 +425,22 @@ fn labels_beyond(m: &TriMesh, labels: &[u32], a: f64, b: f64) -> (Vec<u32>, Vec<
     (low, high)
 }
 
+/// Segments the defaults give `m` below x = `a` and above x = `b`, asserting that none
+/// spans the gap between (where the neck or step is).
+fn apart_across(m: &TriMesh, a: f64, b: f64) -> (Vec<u32>, Vec<u32>) {
+    let ours = analyse(m, &SkeletonOptions::default());
+    let (low, high) = labels_beyond(m, &ours.face_labels, a, b);
+    eprintln!(
+        "segments {}: labels below x = {a}: {low:?}, above x = {b}: {high:?}",
+        ours.segments
+    );
+    assert!(
+        low.iter().all(|l| !high.contains(l)),
+        "a segment spans x = {a}..{b} (the neck/step): {low:?} vs {high:?}"
+    );
+    (low, high)
+}
+
 #[test]
 fn segments_end_at_a_neck_and_a_step_but_not_on_a_plain_spindle() {
     let paper = SkeletonOptions {
@@ -454,16 +470,7 @@ fn segments_end_at_a_neck_and_a_step_but_not_on_a_plain_spindle() {
         (spindle(|x| if x > 1.2 { 0.85 } else { 1.0 }), 1.0, 1.4),
     ];
     for (m, a, b) in &shapes {
-        let ours = analyse(m, &SkeletonOptions::default());
-        let (low, high) = labels_beyond(m, &ours.face_labels, *a, *b);
-        eprintln!(
-            "segments {}: labels below x = {a}: {low:?}, above x = {b}: {high:?}",
-            ours.segments
-        );
-        assert!(
-            low.iter().all(|l| !high.contains(l)),
-            "a segment spans the neck/step: {low:?} vs {high:?}"
-        );
+        apart_across(m, *a, *b);
         assert_eq!(
             analyse(m, &paper).segments,
             1,
@@ -479,16 +486,7 @@ fn segments_end_at_a_neck_and_a_step_but_not_on_a_plain_spindle() {
 #[test]
 fn a_neck_at_the_field_minimum_divides_a_dumbbell() {
     let dumbbell = spindle(|x| 1.0 - 0.6 * (-(x / 0.4).powi(2)).exp());
-    let ours = analyse(&dumbbell, &SkeletonOptions::default());
-    let (low, high) = labels_beyond(&dumbbell, &ours.face_labels, -0.5, 0.5);
-    eprintln!(
-        "segments {}: labels below x = -0.5: {low:?}, above x = 0.5: {high:?}",
-        ours.segments
-    );
-    assert!(
-        low.iter().all(|l| !high.contains(l)),
-        "a segment spans the neck: {low:?} vs {high:?}"
-    );
+    let (low, high) = apart_across(&dumbbell, -0.5, 0.5);
     // Each half is one part: no cut on the convex bells.
     assert_eq!(
         (low.len(), high.len()),
