@@ -9,6 +9,7 @@
 //! eigenvalues are Rayleigh quotients and every residual is checked explicitly in f64.
 
 use super::ortho::BlockOrtho;
+use super::trisolve::ColumnFactor;
 use super::{EigenOptions, EigenSolver, Eigenpairs, SolveStats, check_k, dense};
 use crate::error::{Error, Result};
 use crate::operator::{LaplaceBeltrami, Mass};
@@ -16,9 +17,9 @@ use crate::progress::Progress;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
 use faer::prelude::*;
-use faer::sparse::linalg::cholesky::{LltRef, SymbolicCholesky, factorize_symbolic_cholesky};
+use faer::sparse::linalg::cholesky::factorize_symbolic_cholesky;
 use faer::sparse::{SparseColMat, Triplet};
-use faer::{Accum, Conj, Mat, MatMut, MatRef, Par, Side};
+use faer::{Accum, Mat, MatMut, MatRef, Par, Side};
 use std::time::Instant;
 
 /// The CPU backend: factorise once, then solve for any k.
@@ -43,8 +44,8 @@ fn use_dense(n: usize, basis: usize) -> bool {
 /// (σ > 0), `LDLᵀ` without pivoting when it may be indefinite (σ < 0, the shifts of spectrum
 /// slices), whose pivots give K's inertia.
 pub(crate) struct ShiftedFactor {
-    symbolic: SymbolicCholesky<usize>,
-    values: Vec<f64>,
+    /// The factor in compressed columns, for the block solves (faer's own copy is dropped).
+    column: ColumnFactor,
     indefinite: bool,
 }
 
@@ -121,11 +122,9 @@ impl ShiftedFactor {
                 .map_err(|e| format!("{e:?}"))
         };
         factorised.map_err(numerical)?;
-        let f = ShiftedFactor {
-            symbolic,
-            values,
-            indefinite,
-        };
+        let column = ColumnFactor::new(&symbolic, &values, indefinite);
+        drop(values);
+        let f = ShiftedFactor { column, indefinite };
         if indefinite && f.pivots().iter().any(|d| !d.is_finite() || *d == 0.0) {
             return Err(Error::Numerical(format!(
                 "LDLᵀ of L + σM at σ = {sigma:e} has a zero pivot (σ is an eigenvalue)"
@@ -136,36 +135,16 @@ impl ShiftedFactor {
 
     /// Non-zeros of the factor.
     pub(crate) fn nnz(&self) -> usize {
-        self.values.len()
+        self.column.nnz()
     }
 
     /// The pivots `D` of an `LDLᵀ` factorisation (empty for a Cholesky factor).
-    fn pivots(&self) -> Vec<f64> {
-        use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
-        if !self.indefinite {
-            return Vec::new();
+    fn pivots(&self) -> &[f64] {
+        if self.indefinite {
+            self.column.diagonal()
+        } else {
+            &[]
         }
-        let mut d = Vec::with_capacity(self.symbolic.nrows());
-        match self.symbolic.raw() {
-            SymbolicCholeskyRaw::Simplicial(s) => {
-                // Each column starts with its diagonal entry.
-                let col_ptr = s.col_ptr();
-                d.extend(col_ptr[..s.nrows()].iter().map(|&p| self.values[p]));
-            }
-            SymbolicCholeskyRaw::Supernodal(s) => {
-                let begin = s.supernode_begin();
-                let end = s.supernode_end();
-                let val_ptr = s.col_ptr_for_val();
-                for q in 0..s.n_supernodes() {
-                    let cols = end[q] - begin[q];
-                    let rows = cols + s.supernode(q).pattern().len();
-                    for j in 0..cols {
-                        d.push(self.values[val_ptr[q] + j * rows + j]);
-                    }
-                }
-            }
-        }
-        d
     }
 
     /// Eigenvalues of `L φ = λ M φ` below −σ: the negative pivots of `L + σM = LDLᵀ`
@@ -175,37 +154,8 @@ impl ShiftedFactor {
     }
 
     /// `x ← K⁻¹x`, columns split over `threads` (the factor is shared read-only).
-    fn solve_in_place(&self, out: MatMut<'_, f64>, threads: usize) {
-        use faer::sparse::linalg::cholesky::LdltRef;
-        let symbolic = &self.symbolic;
-        let solve =
-            |part: MatMut<'_, f64>| {
-                let mut buffer =
-                    MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(part.ncols(), Par::Seq));
-                let stack = MemStack::new(&mut buffer);
-                if self.indefinite {
-                    LdltRef::<'_, usize, f64>::new(symbolic, &self.values)
-                        .solve_in_place_with_conj(Conj::No, part, Par::Seq, stack);
-                } else {
-                    LltRef::<'_, usize, f64>::new(symbolic, &self.values).solve_in_place_with_conj(
-                        Conj::No,
-                        part,
-                        Par::Seq,
-                        stack,
-                    );
-                }
-            };
-        let threads = threads.min(out.ncols()).max(1);
-        if threads == 1 {
-            solve(out);
-            return;
-        }
-        let parts = super::split_columns(out, threads);
-        std::thread::scope(|scope| {
-            for (_, part) in parts {
-                scope.spawn(|| solve(part));
-            }
-        });
+    pub(crate) fn solve_in_place(&self, out: MatMut<'_, f64>, threads: usize) {
+        self.column.solve_in_place(out, threads);
     }
 }
 
@@ -274,8 +224,8 @@ impl<'a> ShiftInvertLanczos<'a> {
         self.solve_in_place(out);
     }
 
-    /// `x ← K⁻¹x`. faer's own parallel solve measured slower; independent column groups on
-    /// separate threads share the read-only factor instead.
+    /// `x ← K⁻¹x`: groups of up to 8 columns on separate threads share the read-only factor
+    /// ([`ColumnFactor::solve_in_place`]).
     fn solve_in_place(&self, out: MatMut<'_, f64>) {
         let factor = self.factor.as_ref().expect("iterative path has a factor");
         factor.solve_in_place(out, self.solve_threads());

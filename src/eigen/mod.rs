@@ -34,6 +34,7 @@ mod dense;
 mod lanczos;
 mod ortho;
 pub mod slicing;
+mod trisolve;
 
 pub use block::AdapterInfo;
 pub use chfsi::{FilteredSubspace, ITERATIVE_TOLERANCE_FLOOR, spectral_upper_bound};
