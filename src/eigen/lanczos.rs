@@ -17,7 +17,7 @@ use crate::progress::Progress;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
 use faer::prelude::*;
-use faer::sparse::linalg::cholesky::factorize_symbolic_cholesky;
+use faer::sparse::linalg::cholesky::{SymbolicCholesky, factorize_symbolic_cholesky};
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Accum, Mat, MatMut, MatRef, Par, Side};
 use std::time::Instant;
@@ -28,7 +28,11 @@ pub struct ShiftInvertLanczos<'a> {
     options: EigenOptions,
     sigma: f64,
     factor: Option<ShiftedFactor>,
+    /// The ordering and symbolic factor, shared by the factorisations at every shift.
+    symbolic: Option<SymbolicCholesky<usize>>,
     factor_seconds: f64,
+    /// The Chebyshev filter of the band solve under way (None: plain shift-invert).
+    filter: Option<Filter>,
 }
 
 /// Meshes up to this size go to a dense solver (no factorisation is made for them).
@@ -52,6 +56,11 @@ pub(crate) struct ShiftedFactor {
 impl ShiftedFactor {
     /// Factorises `L + σM` (`LDLᵀ` for σ < 0), with `par` for the numeric factorisation.
     pub(crate) fn new(op: &LaplaceBeltrami, sigma: f64, par: Par) -> Result<Self> {
+        Self::with_symbolic(op, &Self::analyse(op)?, sigma, par)
+    }
+
+    /// `L + σM` (lower triangle); its pattern is L's whatever σ is.
+    fn assemble(op: &LaplaceBeltrami, sigma: f64) -> Result<SparseColMat<usize, f64>> {
         let n = op.n();
         let l = &op.stiffness;
         let mut triplets = Vec::with_capacity(l.nnz() / 2 + n);
@@ -69,20 +78,39 @@ impl ShiftedFactor {
                 }
             }
         }
-        let k = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets)
-            .map_err(|e| Error::Numerical(format!("cannot assemble L + σM: {e:?}")))?;
-        let numerical = |e: String| {
-            Error::Numerical(format!(
-                "the Cholesky factorisation of L + σM failed ({e}); the mesh may have degenerate or inverted triangles"
-            ))
-        };
-        let symbolic = factorize_symbolic_cholesky(
+        SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets)
+            .map_err(|e| Error::Numerical(format!("cannot assemble L + σM: {e:?}")))
+    }
+
+    /// The fill-reducing ordering and symbolic factor of `L + σM`, shared by every σ.
+    pub(crate) fn analyse(op: &LaplaceBeltrami) -> Result<SymbolicCholesky<usize>> {
+        let k = Self::assemble(op, 1.0)?;
+        factorize_symbolic_cholesky(
             k.symbolic(),
             Side::Lower,
             Default::default(),
             Default::default(),
         )
-        .map_err(|e| numerical(format!("{e:?}")))?;
+        .map_err(|e| {
+            Error::Numerical(format!(
+                "the symbolic Cholesky factorisation of L + σM failed ({e:?})"
+            ))
+        })
+    }
+
+    /// [`Self::new`] with the symbolic factor of [`Self::analyse`].
+    pub(crate) fn with_symbolic(
+        op: &LaplaceBeltrami,
+        symbolic: &SymbolicCholesky<usize>,
+        sigma: f64,
+        par: Par,
+    ) -> Result<Self> {
+        let k = Self::assemble(op, sigma)?;
+        let numerical = |e: String| {
+            Error::Numerical(format!(
+                "the Cholesky factorisation of L + σM failed ({e}); the mesh may have degenerate or inverted triangles"
+            ))
+        };
         let mut values = vec![0.0; symbolic.len_val()];
         let indefinite = sigma < 0.0;
         let scratch = if indefinite {
@@ -122,7 +150,7 @@ impl ShiftedFactor {
                 .map_err(|e| format!("{e:?}"))
         };
         factorised.map_err(numerical)?;
-        let column = ColumnFactor::new(&symbolic, &values, indefinite);
+        let column = ColumnFactor::new(symbolic, &values, indefinite);
         drop(values);
         let f = ShiftedFactor { column, indefinite };
         if indefinite && f.pivots().iter().any(|d| !d.is_finite() || *d == 0.0) {
@@ -160,13 +188,22 @@ impl ShiftedFactor {
 }
 
 impl<'a> ShiftInvertLanczos<'a> {
-    /// Factorises `L + σM` with σ = [`LaplaceBeltrami::natural_shift`].
+    /// The band solver at σ = [`LaplaceBeltrami::natural_shift`]. It factorises when first
+    /// asked for pairs, at the shift that request wants (a filtered solve wants its own).
     pub fn new(
         op: &'a LaplaceBeltrami,
         options: EigenOptions,
-        progress: &Progress,
+        _progress: &Progress,
     ) -> Result<Self> {
-        Self::with_shift(op, options, op.natural_shift(), progress)
+        Ok(ShiftInvertLanczos {
+            op,
+            options,
+            sigma: op.natural_shift(),
+            factor: None,
+            symbolic: None,
+            factor_seconds: 0.0,
+            filter: None,
+        })
     }
 
     /// Factorises `L + σM` for any σ: σ > 0 gives the lowest pairs, σ = −c the pairs
@@ -182,13 +219,38 @@ impl<'a> ShiftInvertLanczos<'a> {
             options,
             sigma,
             factor: None,
+            symbolic: None,
             factor_seconds: 0.0,
+            filter: None,
         };
-        if !this.solved_densely() {
+        this.ensure_factor_shown(progress)?;
+        Ok(this)
+    }
+
+    /// [`Self::ensure_factor`], shown as a stage when it has work to do.
+    fn ensure_factor_shown(&mut self, progress: &Progress) -> Result<()> {
+        if self.factor.is_none() && !self.solved_densely() {
             progress.stage("factorise", 1);
         }
-        this.ensure_factor()?;
-        Ok(this)
+        self.ensure_factor()
+    }
+
+    /// Moves the solver to shift σ (the factor is made again when next needed).
+    fn set_shift(&mut self, sigma: f64) {
+        if sigma != self.sigma {
+            self.sigma = sigma;
+            self.factor = None;
+        }
+    }
+
+    /// The symbolic factor (made on first use).
+    fn symbolic(&mut self) -> Result<&SymbolicCholesky<usize>> {
+        if self.symbolic.is_none() {
+            let t0 = Instant::now();
+            self.symbolic = Some(ShiftedFactor::analyse(self.op)?);
+            self.factor_seconds += t0.elapsed().as_secs_f64();
+        }
+        Ok(self.symbolic.as_ref().expect("made above"))
     }
 
     /// A tiny mesh at a positive shift is solved densely, without a factor.
@@ -207,12 +269,15 @@ impl<'a> ShiftInvertLanczos<'a> {
         self.factor = None;
     }
 
-    /// Factorises `L + σM` — at construction, and again after [`Self::release_factor`]
-    /// (no-op when the factor is there or a tiny mesh is solved densely).
+    /// Factorises `L + σM` — when first needed, and again after [`Self::release_factor`] or a
+    /// change of shift (no-op when the factor is there or a tiny mesh is solved densely).
     pub(crate) fn ensure_factor(&mut self) -> Result<()> {
         if self.factor.is_none() && !self.solved_densely() {
+            let (op, sigma, par) = (self.op, self.sigma, self.par());
+            self.symbolic()?;
             let t0 = Instant::now();
-            self.factor = Some(ShiftedFactor::new(self.op, self.sigma, self.par())?);
+            let symbolic = self.symbolic.as_ref().expect("made above");
+            self.factor = Some(ShiftedFactor::with_symbolic(op, symbolic, sigma, par)?);
             self.factor_seconds += t0.elapsed().as_secs_f64();
         }
         Ok(())
@@ -222,6 +287,42 @@ impl<'a> ShiftInvertLanczos<'a> {
     fn apply(&self, x: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
         mass_apply(&self.op.mass, x, out.rb_mut());
         self.solve_in_place(out);
+    }
+
+    /// `out = T_d(2C/a − I) x` by the three-term recurrence `T_{j+1} = 2(2C/a − I)T_j −
+    /// T_{j−1}`: one application of C per degree; `prev` and `cur` are N×b scratch.
+    fn apply_filtered(
+        &self,
+        f: Filter,
+        x: MatRef<'_, f64>,
+        mut out: MatMut<'_, f64>,
+        prev: &mut Mat<f64>,
+        cur: &mut Mat<f64>,
+    ) {
+        let s = 2.0 / f.a;
+        prev.copy_from(x);
+        // T_1 x = (2C/a − I) x.
+        self.apply(x, cur.as_mut());
+        for j in 0..x.ncols() {
+            let xc = x.col(j);
+            let mut cc = cur.col_mut(j);
+            for i in 0..xc.nrows() {
+                cc[i] = s * cc[i] - xc[i];
+            }
+        }
+        for _ in 1..f.degree {
+            self.apply(cur.as_ref(), out.rb_mut());
+            // prev ← T_{j+1} = 2(s·C T_j − T_j) − T_{j−1}, then swap: cur holds T_{j+1}.
+            for j in 0..x.ncols() {
+                let (oc, cc) = (out.rb().col(j), cur.col(j));
+                let mut pc = prev.col_mut(j);
+                for i in 0..oc.nrows() {
+                    pc[i] = 2.0 * (s * oc[i] - cc[i]) - pc[i];
+                }
+            }
+            std::mem::swap(prev, cur);
+        }
+        out.copy_from(cur.as_ref());
     }
 
     /// `x ← K⁻¹x`: groups of up to 8 columns on separate threads share the read-only factor
@@ -288,6 +389,16 @@ impl<'a> ShiftInvertLanczos<'a> {
         super::rayleigh_quotients_and_residuals(op, y.rb())
     }
 
+    /// The Krylov block size: the option's, at most [`FILTER_BLOCK`] in a filtered solve.
+    fn block_size(&self) -> usize {
+        let b = self.options.block_size.clamp(1, 256);
+        if self.filter.is_some() {
+            b.min(FILTER_BLOCK)
+        } else {
+            b
+        }
+    }
+
     fn solve_threads(&self) -> usize {
         match self.options.threads {
             0 => super::available_cores(),
@@ -349,6 +460,95 @@ pub(crate) fn sym_eig_desc(h: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
     (values, vectors)
 }
 
+/// A Chebyshev filter of the shift-invert operator: the Krylov space is built with
+/// `p(C) = T_d(2C/a − I)` instead of `C = K⁻¹M`. Eigenvalues `θ = 1/(λ + σ)` of C below
+/// `a` (λ above the window's edge `λ_a`) map into [−1, 1], those above grow like `T_d`, so
+/// the relative gap at λ_k widens about d²-fold and the basis needs far fewer columns for
+/// d applications of C each. Where orthogonalising and Rayleigh–Ritz cost more than solves
+/// (small meshes, many pairs) that is a net gain. The eigenvectors are C's; the eigenvalues
+/// are the vectors' Rayleigh quotients, as always.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Filter {
+    degree: usize,
+    /// `1/(λ_a + σ)`: C's eigenvalue at the window's edge.
+    a: f64,
+    /// λ_a: the pairs wanted must lie below it.
+    edge: f64,
+}
+
+/// The filter's degree: 3 measured best against 2 and 4 (k = 128 on 14k vertices: 0.64–0.70
+/// s for 3, 0.68–0.95 s for 4, whose solves grow faster than its basis shrinks).
+const FILTER_DEGREE: usize = 3;
+
+/// A filtered solve's largest block: its basis is small, so the smaller block's faster
+/// convergence per column pays (k = 128 on 14k vertices: 256 columns with blocks of 8, 352
+/// with 16; 0.55–0.65 against 0.64–0.73 s).
+const FILTER_BLOCK: usize = 8;
+
+/// The window's edge over Weyl's estimate of λ_k (`k·4π/area`, which the cotangent spectra
+/// met within a few percent on the test shapes: 360 against 357.5 at k = 128 on PSB 161).
+const FILTER_EDGE: f64 = 1.3;
+
+/// The shift of a filtered solve over Weyl's λ_k. `T_d` at λ = 0 is
+/// `T_d(2(λ_a + σ)/σ − 1)` times its value at the edge; at the natural shift (4π/area)
+/// that is ~(2.6k)^d, and rounding at that scale broke the 1e-8 residuals (d = 4: 4.9e-7).
+/// σ = λ_k/8 keeps it at T_3(21.8) ≈ 4e4 and costs the plain part of the gap little.
+const FILTER_SHIFT: f64 = 0.125;
+
+/// A filtered solve is chosen when `N·k ≥ FILTER_WORK_RATIO · nnz(factor)`: the work of
+/// orthogonalising a column against a basis of ~3k grows with N·k, that of a solve with
+/// the factor's size.
+const FILTER_WORK_RATIO: f64 = 2.5;
+
+/// Factors above this size (entries) are solved plain: once the factor no longer stays in
+/// cache, a solve costs ~1.5× more per entry and the filter's extra solves cancel its saving
+/// (k = 300 on the 163k sphere, 13 M entries: 21.6–27.7 s against 21.1–24.5 s; on 41k
+/// vertices, 2.6 M entries: 4.6 against 6.7–6.9 s).
+const FILTER_MAX_FACTOR: usize = 8_000_000;
+
+impl Filter {
+    /// The filter for the lowest k pairs on `op`, or None where plain shift-invert is the
+    /// faster (few pairs for the factor's size) or Weyl's estimate is not to be trusted
+    /// (k a large fraction of N, where the discrete spectrum leaves the continuous one).
+    fn for_band(op: &LaplaceBeltrami, k: usize, factor_nnz: usize) -> Option<(Filter, f64)> {
+        let n = op.n();
+        if k < 16
+            || 40 * k > n
+            || factor_nnz > FILTER_MAX_FACTOR
+            || ((n * k) as f64) < FILTER_WORK_RATIO * factor_nnz as f64
+        {
+            return None;
+        }
+        Some(Self::with_edge(op, k, FILTER_EDGE))
+    }
+
+    /// The filter with its edge at `edge_over_weyl` × Weyl's λ_k, and its shift.
+    fn with_edge(op: &LaplaceBeltrami, k: usize, edge_over_weyl: f64) -> (Filter, f64) {
+        let weyl = k as f64 * op.natural_shift();
+        let sigma = FILTER_SHIFT * weyl;
+        let edge = edge_over_weyl * weyl;
+        let filter = Filter {
+            degree: FILTER_DEGREE,
+            a: 1.0 / (edge + sigma),
+            edge,
+        };
+        (filter, sigma)
+    }
+
+    /// A bound on the relative residual of C's Ritz pair from that of the filtered pair
+    /// (value p, residual norm `r`): with θ* the C-eigenvalue where p(θ*) = p, each
+    /// component's |θ_j − θ*| is at most |p(θ_j) − p|/(p − 1)·θ* for θ_j in the damped range
+    /// [0, a] and |p(θ_j) − p|·a/(2d²) above it (p′ ≥ 2d²/a there), and a < θ*. Infinite
+    /// for p ≤ 1, inside the damped range: such a pair is not a wanted one.
+    fn relative_residual_bound(&self, p: f64, r: f64) -> f64 {
+        if p <= 1.0 {
+            return f64::INFINITY;
+        }
+        let d2 = (self.degree * self.degree) as f64;
+        r * (1.0 / (p - 1.0)).max(1.0 / (2.0 * d2))
+    }
+}
+
 impl EigenSolver for ShiftInvertLanczos<'_> {
     fn solve(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
         super::with_threads(self.options.threads, || {
@@ -359,12 +559,29 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                 && !self.solved_densely()
                 && super::slicing::wanted(self.op.n(), k, &self.options)
             {
+                self.set_shift(self.op.natural_shift());
                 let (op, options) = (self.op, self.options.clone());
                 if let Some(pairs) = super::slicing::solve(self, op, k, &options, progress)? {
                     return Ok(pairs);
                 }
                 // An inconsistency (a count not met): one band, which needs no counts.
             }
+            if self.sigma > 0.0 && !self.solved_densely() && !use_dense(self.op.n(), 3 * k) {
+                let nnz = self.symbolic()?.len_val();
+                if let Some((filter, sigma)) = Filter::for_band(self.op, k, nnz) {
+                    self.set_shift(sigma);
+                    self.ensure_factor_shown(progress)?;
+                    self.filter = Some(filter);
+                    let filtered = self.solve_band_try(k, k, progress);
+                    self.filter = None;
+                    if let Some(pairs) = filtered? {
+                        return Ok(pairs);
+                    }
+                    // Fewer than k eigenvalues below the window's edge: plain shift-invert.
+                }
+                self.set_shift(self.op.natural_shift());
+            }
+            self.ensure_factor_shown(progress)?;
             self.solve_band(k, progress)
         })
     }
@@ -415,26 +632,41 @@ impl ShiftInvertLanczos<'_> {
         sized_for: usize,
         progress: &Progress,
     ) -> Result<Eigenpairs> {
+        self.solve_band_try(k, sized_for, progress)?
+            .ok_or_else(filter_without_window)
+    }
+
+    /// [`Self::solve_band_sized`]; None when a filtered solve finds fewer than k eigenvalues
+    /// below its window's edge.
+    fn solve_band_try(
+        &mut self,
+        k: usize,
+        sized_for: usize,
+        progress: &Progress,
+    ) -> Result<Option<Eigenpairs>> {
         check_k(self.op, k)?;
         let n = self.op.n();
-        let columns = Self::workspace_columns(k, sized_for, self.options.block_size);
+        let columns = Self::workspace_columns(k, sized_for, self.block_size());
         self.ensure_factor()?;
         let dense = self.factor.is_none() || use_dense(n, columns);
-        // Iterative: the Krylov basis and its blocks.
-        super::check_solve_memory(n, k, dense, columns + 2 * self.options.block_size)?;
+        // Iterative: the Krylov basis and its blocks (and a filter's two).
+        super::check_solve_memory(n, k, dense, columns + 4 * self.block_size())?;
         if dense {
-            return self.solve_densely(k);
+            return self.solve_densely(k).map(Some);
         }
         let mut v = Mat::<f64>::zeros(n, columns);
-        let (values, residuals, stats) =
-            self.solve_band_into(k, sized_for, progress, v.as_mut())?;
+        let Some((values, residuals, stats)) =
+            self.solve_band_into_try(k, sized_for, progress, v.as_mut())?
+        else {
+            return Ok(None);
+        };
         v.truncate(n, k);
-        Ok(Eigenpairs {
+        Ok(Some(Eigenpairs {
             values,
             vectors: v,
             residuals,
             stats,
-        })
+        }))
     }
 
     fn solve_densely(&self, k: usize) -> Result<Eigenpairs> {
@@ -460,11 +692,24 @@ impl ShiftInvertLanczos<'_> {
         sized_for: usize,
         progress: &Progress,
         workspace: MatMut<'_, f64>,
-    ) -> Result<(Vec<f64>, Vec<f64>, SolveStats)> {
+    ) -> Result<BandPairs> {
+        self.solve_band_into_try(k, sized_for, progress, workspace)?
+            .ok_or_else(filter_without_window)
+    }
+
+    /// [`Self::solve_band_into`]; None when a filtered solve finds fewer than k
+    /// eigenvalues below its window's edge (its caller then solves without the filter).
+    fn solve_band_into_try(
+        &mut self,
+        k: usize,
+        sized_for: usize,
+        progress: &Progress,
+        workspace: MatMut<'_, f64>,
+    ) -> Result<Option<BandPairs>> {
         check_k(self.op, k)?;
         self.ensure_factor()?;
         let n = self.op.n();
-        let b = self.options.block_size.clamp(1, 256);
+        let b = self.block_size();
         let columns = Self::workspace_columns(k, sized_for, b);
         if workspace.nrows() != n || workspace.ncols() < columns {
             return Err(Error::Numerical(format!(
@@ -479,7 +724,7 @@ impl ShiftInvertLanczos<'_> {
                 .rb_mut()
                 .subcols_mut(0, k)
                 .copy_from(&pairs.vectors);
-            return Ok((pairs.values, pairs.residuals, pairs.stats));
+            return Ok(Some((pairs.values, pairs.residuals, pairs.stats)));
         }
         let m = columns - b;
         let mut v = workspace.subcols_mut(0, columns);
@@ -488,7 +733,13 @@ impl ShiftInvertLanczos<'_> {
         let ortho = BlockOrtho::new(&self.op.mass, self.options.threads);
         let mut stats = SolveStats {
             backend: "cpu".into(),
-            method: "shift-invert block Lanczos (thick restart)".into(),
+            method: match self.filter {
+                None => "shift-invert block Lanczos (thick restart)".into(),
+                Some(f) => format!(
+                    "shift-invert block Lanczos (thick restart), Chebyshev filter of degree {} below λ = {:.4e}",
+                    f.degree, f.edge
+                ),
+            },
             shift: self.sigma,
             basis_size: m,
             factor_seconds: self.factor_seconds,
@@ -498,17 +749,43 @@ impl ShiftInvertLanczos<'_> {
         let mut rng = SplitMix64(self.options.seed);
         let mut h = Mat::<f64>::zeros(m + b, m + b);
         let mut z = Mat::<f64>::zeros(n, b);
+        // A filter's two previous Chebyshev terms.
+        let mut terms = self
+            .filter
+            .map(|_| (Mat::<f64>::zeros(n, b), Mat::<f64>::zeros(n, b)));
+        // The first Rayleigh–Ritz check: a filtered basis holds the answer far earlier.
+        let first_check = if self.filter.is_some() {
+            k + k / 4
+        } else {
+            2 * k
+        };
         for j in 0..b {
             for i in 0..n {
                 v[(i, j)] = rng.next_f64();
             }
+        }
+        if self.filter.is_some() {
+            // A smooth start block, C² of a random one. The filter neither damps nor grows
+            // the high-frequency bulk (|p| ≤ 1 there), so whatever of it the start block
+            // holds stays in the Ritz vectors at the level of their filtered residual, and
+            // L multiplies it by λ up to the mesh's largest: a random start left residuals
+            // of ~1e-8 for a polish step to remove (k = 300 on 41k vertices).
+            for _ in 0..2 {
+                self.apply(v.rb().subcols(0, b), z.as_mut());
+                v.as_mut().subcols_mut(0, b).copy_from(z.rb());
+            }
+            stats.operator_applications += 2 * b;
         }
         {
             let (none, first) = v.as_mut().split_at_col_mut(0);
             ortho.extend(none.rb(), first.subcols_mut(0, b), z.as_mut(), &mut rng, 0);
         }
         // Convergence is judged on the Krylov estimate first, then confirmed in f64.
-        let krylov_tol = 0.1 * self.options.tolerance;
+        // A filtered solve's estimate bounds C's residual, not L's, as loosely (k = 300 on
+        // the 163k sphere: a 0.1 margin let a 6 s polish step run, 0.01 needed 96 more
+        // solves and none).
+        let margin = if self.filter.is_some() { 0.01 } else { 0.1 };
+        let krylov_tol = margin * self.options.tolerance;
         let mut start = 0; // first column of the block to expand next
         progress.stage("eigen", k as u64);
         for restart in 0..self.options.max_restarts {
@@ -523,8 +800,16 @@ impl ShiftInvertLanczos<'_> {
                 let (done, mut rest) = v.as_mut().split_at_col_mut(start + b);
                 let x = done.rb().subcols(start, b);
                 let w = rest.rb_mut().subcols_mut(0, b);
-                self.apply(x, w);
-                stats.operator_applications += b;
+                match (self.filter, terms.as_mut()) {
+                    (Some(f), Some((prev, cur))) => {
+                        self.apply_filtered(f, x, w, prev, cur);
+                        stats.operator_applications += b * f.degree;
+                    }
+                    _ => {
+                        self.apply(x, w);
+                        stats.operator_applications += b;
+                    }
+                }
                 stats.apply_seconds += t.elapsed().as_secs_f64();
                 let t = Instant::now();
                 let local_from = if start == cycle_start { 0 } else { start - b };
@@ -547,10 +832,10 @@ impl ShiftInvertLanczos<'_> {
                 progress.check()?;
                 // A Rayleigh–Ritz check every few blocks once the basis could hold the answer:
                 // it costs one small eigenproblem and saves the rest of the cycle.
-                if start < m && start >= 2 * k && since_check >= 4 {
+                if start < m && start >= first_check && since_check >= 4 {
                     since_check = 0;
                     let t = Instant::now();
-                    let ritz = Ritz::new(h.as_ref(), start, b, k, krylov_tol);
+                    let ritz = Ritz::new(h.as_ref(), start, b, k, krylov_tol, self.filter);
                     stats.rayleigh_ritz_seconds += t.elapsed().as_secs_f64();
                     if ritz.converged >= k {
                         early = Some(ritz);
@@ -567,8 +852,13 @@ impl ShiftInvertLanczos<'_> {
                 converged,
             } = match early {
                 Some(r) => r,
-                None => Ritz::new(h.as_ref(), m_used, b, k, krylov_tol),
+                None => Ritz::new(h.as_ref(), m_used, b, k, krylov_tol, self.filter),
             };
+            // A full basis whose filtered Ritz values include fewer than k above the damped
+            // range [−1, 1]: fewer than k eigenvalues lie below the window's edge.
+            if self.filter.is_some() && theta.iter().filter(|&&p| p > 1.0).count() < k {
+                return Ok(None);
+            }
             progress.set(
                 converged as u64,
                 format!("restart {restart}, basis {m_used}"),
@@ -619,7 +909,13 @@ impl ShiftInvertLanczos<'_> {
                     progress.finish();
                     let (values, residuals) =
                         sort_pairs_in_place(values, v.subcols_mut(0, k), residuals);
-                    return Ok((values, residuals, stats));
+                    if let Some(f) = self.filter
+                        && values.last().is_some_and(|&l| l >= f.edge)
+                    {
+                        // Converged pairs beyond the edge: the window held too few.
+                        return Ok(None);
+                    }
+                    return Ok(Some((values, residuals, stats)));
                 }
                 let mut order: Vec<usize> = (0..k).collect();
                 order.sort_by(|&a, &b| residuals[b].total_cmp(&residuals[a]));
@@ -644,6 +940,14 @@ impl ShiftInvertLanczos<'_> {
     }
 }
 
+/// A band solve's values, residuals and statistics (its vectors are in its workspace).
+type BandPairs = (Vec<f64>, Vec<f64>, SolveStats);
+
+/// Only a filtered solve (never a slice's) can end without its pairs.
+fn filter_without_window() -> Error {
+    Error::Numerical("a filtered solve ended without its pairs outside the filtered path".into())
+}
+
 /// Ritz values and vectors of the leading `m×m` projected matrix, with each pair's coupling
 /// to the residual block and how many of the first k pass the Krylov estimate.
 struct Ritz {
@@ -655,11 +959,19 @@ struct Ritz {
 }
 
 impl Ritz {
-    fn new(h: MatRef<'_, f64>, m: usize, b: usize, k: usize, tol: f64) -> Self {
+    fn new(
+        h: MatRef<'_, f64>,
+        m: usize,
+        b: usize,
+        k: usize,
+        tol: f64,
+        filter: Option<Filter>,
+    ) -> Self {
         let (theta, s) = sym_eig_desc(h.submatrix(0, 0, m, m));
         // Largest |θ| first: the eigenvalues nearest the shift (all θ > 0 for a positive
-        // definite L + σM, where this is the descending order already).
-        let (theta, s) = if theta.last().is_some_and(|&t| t < 0.0) {
+        // definite L + σM, where this is the descending order already). A filter's values
+        // are wanted largest first, whatever their sign.
+        let (theta, s) = if filter.is_none() && theta.last().is_some_and(|&t| t < 0.0) {
             let mut order: Vec<usize> = (0..m).collect();
             order.sort_by(|&a, &b| theta[b].abs().total_cmp(&theta[a].abs()));
             let s = Mat::from_fn(m, m, |i, j| s[(i, order[j])]);
@@ -670,7 +982,13 @@ impl Ritz {
         let r_last = h.submatrix(m, m - b, b, b).to_owned();
         let s_last = s.as_ref().submatrix(m - b, 0, b, m).to_owned();
         let coupling = &r_last * &s_last;
-        let estimate = |i: usize| coupling.col(i).norm_l2() / theta[i].abs().max(f64::MIN_POSITIVE);
+        let estimate = |i: usize| {
+            let r = coupling.col(i).norm_l2();
+            match filter {
+                Some(f) => f.relative_residual_bound(theta[i], r),
+                None => r / theta[i].abs().max(f64::MIN_POSITIVE),
+            }
+        };
         let converged = (0..k.min(m)).take_while(|&i| estimate(i) <= tol).count();
         Ritz {
             theta,
@@ -777,4 +1095,85 @@ pub(crate) fn rayleigh_quotients(op: &LaplaceBeltrami, y: MatRef<'_, f64>) -> Ve
         let den: f64 = x.iter().zip(&mx).map(|(a, b)| a * b).sum();
         num / den
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::operator::MassKind;
+
+    /// The 10,242-vertex sphere at k = 200 takes the filtered path, and agrees with plain
+    /// shift-invert: eigenvalues to 1e-10 (relative to max(λ, λ₁)), residuals ≤ 1e-8, the
+    /// clusters l ≤ 13 complete with multiplicity 2l + 1 (196 pairs).
+    #[test]
+    fn a_filtered_band_solve_matches_plain_shift_invert() {
+        let op = LaplaceBeltrami::new(&crate::mesh::icosphere(5), MassKind::Lumped).unwrap();
+        let k = 200;
+        let hidden = Progress::hidden();
+        let mut solver = ShiftInvertLanczos::new(&op, EigenOptions::default(), &hidden).unwrap();
+        let filtered = solver.solve(k, &hidden).unwrap();
+        assert!(
+            filtered.stats.method.contains("Chebyshev"),
+            "not filtered: {}",
+            filtered.stats.method
+        );
+        solver.set_shift(op.natural_shift());
+        let plain = solver.solve_band(k, &hidden).unwrap();
+        assert!(!plain.stats.method.contains("Chebyshev"));
+        assert!(
+            filtered.max_residual() <= 1e-8,
+            "{:e}",
+            filtered.max_residual()
+        );
+        assert!(plain.max_residual() <= 1e-8);
+        let scale = plain.values[1];
+        for (a, b) in filtered.values.iter().zip(&plain.values) {
+            assert!(
+                (a - b).abs() <= 1e-10 * a.abs().max(scale),
+                "{a} against {b}"
+            );
+        }
+        // Clusters: a gap of more than 10% of λ separates l from l + 1 (l(l+1) grows by 2l+2).
+        let mut sizes = vec![1];
+        for w in filtered.values.windows(2) {
+            if w[1] - w[0] > 0.1 * w[1] {
+                sizes.push(1);
+            } else {
+                *sizes.last_mut().unwrap() += 1;
+            }
+        }
+        for (l, &size) in sizes.iter().enumerate().take(14) {
+            assert_eq!(size, 2 * l + 1, "cluster l = {l}: {sizes:?}");
+        }
+        // Fewer Krylov columns built (each filtered one took 3 applications of C, after the
+        // 2 of the start block): the point of the filter.
+        let filtered_columns = (filtered.stats.operator_applications - 2 * FILTER_BLOCK) / 3;
+        assert!(
+            filtered_columns < plain.stats.operator_applications,
+            "{filtered_columns} filtered columns against {} plain",
+            plain.stats.operator_applications
+        );
+    }
+
+    /// A window whose edge lies below λ_k holds fewer than k eigenvalues: the filtered solve
+    /// says so (None) instead of returning pairs from beyond it, and the automatic path
+    /// then solves plainly.
+    #[test]
+    fn a_filter_window_below_the_wanted_pairs_is_detected() {
+        let op = LaplaceBeltrami::new(&crate::mesh::icosphere(5), MassKind::Lumped).unwrap();
+        let k = 128;
+        let hidden = Progress::hidden();
+        let mut solver = ShiftInvertLanczos::new(&op, EigenOptions::default(), &hidden).unwrap();
+        // λ_128 ≈ 132 (l = 11) on the unit sphere, Weyl's estimate 128: an edge at 0.6×.
+        let (filter, sigma) = Filter::with_edge(&op, k, 0.6);
+        solver.set_shift(sigma);
+        solver.filter = Some(filter);
+        let r = solver.solve_band_try(k, k, &hidden).unwrap();
+        solver.filter = None;
+        assert!(
+            r.is_none(),
+            "a filter window of λ < {:.1} returned pairs",
+            filter.edge
+        );
+    }
 }
