@@ -172,8 +172,10 @@ impl ColumnFactor {
     fn sweeps<const W: usize>(&self, y: &mut [[f64; W]]) {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU has AVX-512F (checked above).
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                // SAFETY: the CPU has AVX-512F and FMA (checked above).
                 unsafe { self.sweeps_avx512(y) };
                 return;
             }
@@ -185,28 +187,31 @@ impl ColumnFactor {
                 return;
             }
         }
-        self.forward(y);
-        self.backward(y);
+        // Fused multiply-adds where the target has them in hardware (aarch64 does); a
+        // baseline x86-64 build would call libm's software fma instead.
+        const HARDWARE_FMA: bool = !cfg!(target_arch = "x86_64");
+        self.forward::<W, HARDWARE_FMA>(y);
+        self.backward::<W, HARDWARE_FMA>(y);
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
+    #[target_feature(enable = "avx512f,fma")]
     fn sweeps_avx512<const W: usize>(&self, y: &mut [[f64; W]]) {
-        self.forward(y);
-        self.backward(y);
+        self.forward::<W, true>(y);
+        self.backward::<W, true>(y);
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     fn sweeps_avx2<const W: usize>(&self, y: &mut [[f64; W]]) {
-        self.forward(y);
-        self.backward(y);
+        self.forward::<W, true>(y);
+        self.backward::<W, true>(y);
     }
 
     /// `y ← L⁻¹y` (and `D⁻¹` for `LDLᵀ`), column-oriented: each solved row is scattered
     /// into the rows below it.
     #[inline(always)]
-    fn forward<const W: usize>(&self, y: &mut [[f64; W]]) {
+    fn forward<const W: usize, const FUSED: bool>(&self, y: &mut [[f64; W]]) {
         for j in 0..y.len() {
             let mut yj = y[j];
             if !self.unit {
@@ -218,7 +223,7 @@ impl ColumnFactor {
             for (&i, &l) in self.rows[lo..hi].iter().zip(&self.vals[lo..hi]) {
                 let yi = &mut y[i as usize];
                 for c in 0..W {
-                    yi[c] -= l * yj[c];
+                    yi[c] = fnmadd::<FUSED>(l, yj[c], yi[c]);
                 }
             }
         }
@@ -232,7 +237,7 @@ impl ColumnFactor {
 
     /// `y ← L⁻ᵀy`, row-oriented on Lᵀ: each row gathers the solved rows below it.
     #[inline(always)]
-    fn backward<const W: usize>(&self, y: &mut [[f64; W]]) {
+    fn backward<const W: usize, const FUSED: bool>(&self, y: &mut [[f64; W]]) {
         for j in (0..y.len()).rev() {
             // Two partial sums: one chain of dependent multiply-adds would wait on each
             // one's latency.
@@ -244,14 +249,14 @@ impl ColumnFactor {
                 let (ya, yb) = (&y[rows[2 * q] as usize], &y[rows[2 * q + 1] as usize]);
                 let (la, lb) = (vals[2 * q], vals[2 * q + 1]);
                 for c in 0..W {
-                    s[c] -= la * ya[c];
-                    t[c] -= lb * yb[c];
+                    s[c] = fnmadd::<FUSED>(la, ya[c], s[c]);
+                    t[c] = fnmadd::<FUSED>(lb, yb[c], t[c]);
                 }
             }
             if rows.len() % 2 == 1 {
                 let (yi, l) = (&y[rows[rows.len() - 1] as usize], vals[rows.len() - 1]);
                 for c in 0..W {
-                    s[c] -= l * yi[c];
+                    s[c] = fnmadd::<FUSED>(l, yi[c], s[c]);
                 }
             }
             for c in 0..W {
@@ -264,6 +269,12 @@ impl ColumnFactor {
             y[j] = s;
         }
     }
+}
+
+/// `c − a·b`, fused where `FUSED`.
+#[inline(always)]
+fn fnmadd<const FUSED: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if FUSED { (-a).mul_add(b, c) } else { c - a * b }
 }
 
 /// `‖K x − b‖ / ‖b‖` column by column, for tests: `k_apply` gives `K x`.
