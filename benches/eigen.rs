@@ -1,5 +1,5 @@
 //! `cargo bench --bench eigen [-- [--no-scipy] [--threads-1] [--repeat N] [--baseline ADF]
-//! [FILTER…]]`
+//! [FILTER…]]` (a FILTER is a part of a case's name, or `name:k`, e.g. `sphere163k:300`)
 //!
 //! Times `adf eigen` (the CPU backend) on a 163,842-vertex icosphere (k = 100, 300, 1000 —
 //! the last sliced, and once more in one band as the comparison), the 435k-vertex dragon
@@ -233,7 +233,12 @@ fn main() {
     );
     let mut totals: Vec<(&str, usize, f64)> = Vec::new();
     for case in &cases {
-        if !filters.is_empty() && !filters.iter().any(|f| case.name.contains(f.as_str())) {
+        // A filter is a name part, or `name:k` for one case.
+        let matches = |f: &str| match f.split_once(':') {
+            Some((name, k)) => case.name.contains(name) && k == case.k.to_string(),
+            None => case.name.contains(f),
+        };
+        if !filters.is_empty() && !filters.iter().any(|f| matches(f.as_str())) {
             continue;
         }
         if !case.mesh.exists() {

@@ -174,7 +174,7 @@ def eigen(
     tolerance : target relative residual ``‖Lφ − λMφ‖ / (max(λ, λ₁)‖Mφ‖)``, in (0, 1)
     threads : cores the solve may use (0 = all); use 1 when running one solve per core
     seed : seed of the random start block (results are reproducible for a given seed)
-    block_size : Krylov block size (a Chebyshev-filtered solve uses at most 8)
+    block_size : Krylov block size (a Chebyshev-filtered solve with a small factor uses at most 8)
     adapter : GPU adapter name substring (default: ``ADF_ADAPTER``, else the best adapter)
     components : ``"largest"`` (keep the largest component by area), ``"error"`` (refuse
         meshes of several components); ``"each"`` is accepted when one component remains

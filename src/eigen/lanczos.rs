@@ -389,13 +389,13 @@ impl<'a> ShiftInvertLanczos<'a> {
         super::rayleigh_quotients_and_residuals(op, y.rb())
     }
 
-    /// The Krylov block size: the option's, at most [`FILTER_BLOCK`] in a filtered solve.
+    /// The Krylov block size: the option's, at most [`FILTER_BLOCK`] in a filtered solve with
+    /// a small factor.
     fn block_size(&self) -> usize {
         let b = self.options.block_size.clamp(1, 256);
-        if self.filter.is_some() {
-            b.min(FILTER_BLOCK)
-        } else {
-            b
+        match (&self.filter, &self.factor) {
+            (Some(_), Some(f)) if f.nnz() <= FILTER_SMALL_BLOCK_FACTOR => b.min(FILTER_BLOCK),
+            _ => b,
         }
     }
 
@@ -480,10 +480,16 @@ pub(crate) struct Filter {
 /// s for 3, 0.68–0.95 s for 4, whose solves grow faster than its basis shrinks).
 const FILTER_DEGREE: usize = 3;
 
-/// A filtered solve's largest block: its basis is small, so the smaller block's faster
-/// convergence per column pays (k = 128 on 14k vertices: 256 columns with blocks of 8, 352
-/// with 16; 0.55–0.65 against 0.64–0.73 s).
+/// A filtered solve's block with a small factor: its basis is small, so a smaller block's
+/// faster convergence per column pays while solving 4 columns per thread stays cheap
+/// (k = 128 on 14k vertices, 0.6 M entries: 256 columns with blocks of 8, 352 with 16;
+/// 0.60–0.73 against 0.61–0.82 s). With larger factors, which each 4-column group must
+/// stream from memory again, 16 is faster (k = 300 on 41k vertices, 2.6 M entries: 4.6
+/// against 4.9–5.3 s; on 163k, 13 M entries: 18.7 against 21.6–22.1 s).
 const FILTER_BLOCK: usize = 8;
+
+/// The factor size (entries) up to which a filtered solve uses [`FILTER_BLOCK`].
+const FILTER_SMALL_BLOCK_FACTOR: usize = 1_000_000;
 
 /// The window's edge over Weyl's estimate of λ_k (`k·4π/area`, which the cotangent spectra
 /// met within a few percent on the test shapes: 360 against 357.5 at k = 128 on PSB 161).
@@ -500,23 +506,13 @@ const FILTER_SHIFT: f64 = 0.125;
 /// the factor's size.
 const FILTER_WORK_RATIO: f64 = 2.5;
 
-/// Factors above this size (entries) are solved plain: once the factor no longer stays in
-/// cache, a solve costs ~1.5× more per entry and the filter's extra solves cancel its saving
-/// (k = 300 on the 163k sphere, 13 M entries: 21.6–27.7 s against 21.1–24.5 s; on 41k
-/// vertices, 2.6 M entries: 4.6 against 6.7–6.9 s).
-const FILTER_MAX_FACTOR: usize = 8_000_000;
-
 impl Filter {
     /// The filter for the lowest k pairs on `op`, or None where plain shift-invert is the
     /// faster (few pairs for the factor's size) or Weyl's estimate is not to be trusted
     /// (k a large fraction of N, where the discrete spectrum leaves the continuous one).
     fn for_band(op: &LaplaceBeltrami, k: usize, factor_nnz: usize) -> Option<(Filter, f64)> {
         let n = op.n();
-        if k < 16
-            || 40 * k > n
-            || factor_nnz > FILTER_MAX_FACTOR
-            || ((n * k) as f64) < FILTER_WORK_RATIO * factor_nnz as f64
-        {
+        if k < 16 || 40 * k > n || ((n * k) as f64) < FILTER_WORK_RATIO * factor_nnz as f64 {
             return None;
         }
         Some(Self::with_edge(op, k, FILTER_EDGE))
