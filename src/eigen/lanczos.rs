@@ -570,10 +570,14 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                     self.filter = Some(filter);
                     let filtered = self.solve_band_try(k, k, progress);
                     self.filter = None;
-                    if let Some(pairs) = filtered? {
-                        return Ok(pairs);
+                    match filtered {
+                        Ok(Some(pairs)) => return Ok(pairs),
+                        // Ctrl-C, or no memory for the basis: plain would meet the same.
+                        Err(e @ (Error::Interrupted | Error::OutOfMemory(_))) => return Err(e),
+                        // Fewer than k eigenvalues below the window's edge, or a filtered
+                        // solve that did not reach the tolerance: plain shift-invert.
+                        Ok(None) | Err(_) => {}
                     }
-                    // Fewer than k eigenvalues below the window's edge: plain shift-invert.
                 }
                 self.set_shift(self.op.natural_shift());
             }
