@@ -1102,15 +1102,24 @@ mod tests {
     use super::*;
     use crate::operator::MassKind;
 
+    /// The 10,242-vertex icosphere's operator (lumped mass).
+    fn sphere_10k() -> LaplaceBeltrami {
+        LaplaceBeltrami::new(&crate::mesh::icosphere(5), MassKind::Lumped).unwrap()
+    }
+
+    fn default_solver(op: &LaplaceBeltrami) -> ShiftInvertLanczos<'_> {
+        ShiftInvertLanczos::new(op, EigenOptions::default(), &Progress::hidden()).unwrap()
+    }
+
     /// The 10,242-vertex sphere at k = 200 takes the filtered path, and agrees with plain
     /// shift-invert: eigenvalues to 1e-10 (relative to max(λ, λ₁)), residuals ≤ 1e-8, the
     /// clusters l ≤ 13 complete with multiplicity 2l + 1 (196 pairs).
     #[test]
     fn a_filtered_band_solve_matches_plain_shift_invert() {
-        let op = LaplaceBeltrami::new(&crate::mesh::icosphere(5), MassKind::Lumped).unwrap();
+        let op = sphere_10k();
         let k = 200;
         let hidden = Progress::hidden();
-        let mut solver = ShiftInvertLanczos::new(&op, EigenOptions::default(), &hidden).unwrap();
+        let mut solver = default_solver(&op);
         let filtered = solver.solve(k, &hidden).unwrap();
         assert!(
             filtered.stats.method.contains("Chebyshev"),
@@ -1156,14 +1165,14 @@ mod tests {
     }
 
     /// A window whose edge lies below λ_k holds fewer than k eigenvalues: the filtered solve
-    /// says so (None) instead of returning pairs from beyond it, and the automatic path
-    /// then solves plainly.
+    /// says so (None, on which `solve` goes on plainly) instead of returning pairs from
+    /// beyond it.
     #[test]
     fn a_filter_window_below_the_wanted_pairs_is_detected() {
-        let op = LaplaceBeltrami::new(&crate::mesh::icosphere(5), MassKind::Lumped).unwrap();
+        let op = sphere_10k();
         let k = 128;
         let hidden = Progress::hidden();
-        let mut solver = ShiftInvertLanczos::new(&op, EigenOptions::default(), &hidden).unwrap();
+        let mut solver = default_solver(&op);
         // λ_128 ≈ 132 (l = 11) on the unit sphere, Weyl's estimate 128: an edge at 0.6×.
         let (filter, sigma) = Filter::with_edge(&op, k, 0.6);
         solver.set_shift(sigma);
