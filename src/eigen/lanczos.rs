@@ -56,7 +56,9 @@ pub(crate) struct ShiftedFactor {
 impl ShiftedFactor {
     /// Factorises `L + σM` (`LDLᵀ` for σ < 0), with `par` for the numeric factorisation.
     pub(crate) fn new(op: &LaplaceBeltrami, sigma: f64, par: Par) -> Result<Self> {
-        Self::with_symbolic(op, &Self::analyse(op)?, sigma, par)
+        let k = Self::assemble(op, sigma)?;
+        let symbolic = Self::symbolic_of(&k)?;
+        Self::numeric(k, &symbolic, sigma, par)
     }
 
     /// `L + σM` (lower triangle); its pattern is L's whatever σ is.
@@ -84,7 +86,10 @@ impl ShiftedFactor {
 
     /// The fill-reducing ordering and symbolic factor of `L + σM`, shared by every σ.
     pub(crate) fn analyse(op: &LaplaceBeltrami) -> Result<SymbolicCholesky<usize>> {
-        let k = Self::assemble(op, 1.0)?;
+        Self::symbolic_of(&Self::assemble(op, 1.0)?)
+    }
+
+    fn symbolic_of(k: &SparseColMat<usize, f64>) -> Result<SymbolicCholesky<usize>> {
         factorize_symbolic_cholesky(
             k.symbolic(),
             Side::Lower,
@@ -105,7 +110,16 @@ impl ShiftedFactor {
         sigma: f64,
         par: Par,
     ) -> Result<Self> {
-        let k = Self::assemble(op, sigma)?;
+        Self::numeric(Self::assemble(op, sigma)?, symbolic, sigma, par)
+    }
+
+    /// The numeric factorisation of the assembled `k = L + σM`.
+    fn numeric(
+        k: SparseColMat<usize, f64>,
+        symbolic: &SymbolicCholesky<usize>,
+        sigma: f64,
+        par: Par,
+    ) -> Result<Self> {
         let numerical = |e: String| {
             Error::Numerical(format!(
                 "the Cholesky factorisation of L + σM failed ({e}); the mesh may have degenerate or inverted triangles"
@@ -562,7 +576,7 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                 }
                 // An inconsistency (a count not met): one band, which needs no counts.
             }
-            if self.sigma > 0.0 && !self.solved_densely() && !use_dense(self.op.n(), 3 * k) {
+            if self.sigma > 0.0 && !self.solved_densely() {
                 let nnz = self.symbolic()?.len_val();
                 if let Some((filter, sigma)) = Filter::for_band(self.op, k, nnz) {
                     self.set_shift(sigma);
@@ -646,8 +660,9 @@ impl ShiftInvertLanczos<'_> {
     ) -> Result<Option<Eigenpairs>> {
         check_k(self.op, k)?;
         let n = self.op.n();
-        let columns = Self::workspace_columns(k, sized_for, self.block_size());
+        // The factor first: the block size depends on it.
         self.ensure_factor()?;
+        let columns = Self::workspace_columns(k, sized_for, self.block_size());
         let dense = self.factor.is_none() || use_dense(n, columns);
         // Iterative: the Krylov basis and its blocks (and a filter's two).
         super::check_solve_memory(n, k, dense, columns + 4 * self.block_size())?;

@@ -10,8 +10,6 @@
 //! the solve streams the factor once per sweep, at memory speed.
 
 use faer::MatMut;
-#[cfg(test)]
-use faer::MatRef;
 use faer::prelude::*;
 use faer::sparse::linalg::cholesky::{SymbolicCholesky, SymbolicCholeskyRaw};
 
@@ -277,34 +275,32 @@ fn fnmadd<const FUSED: bool>(a: f64, b: f64, c: f64) -> f64 {
     if FUSED { (-a).mul_add(b, c) } else { c - a * b }
 }
 
-/// `‖K x − b‖ / ‖b‖` column by column, for tests: `k_apply` gives `K x`.
-#[cfg(test)]
-pub(crate) fn relative_solve_errors(
-    x: MatRef<'_, f64>,
-    b: MatRef<'_, f64>,
-    k_apply: impl Fn(&[f64], &mut [f64]),
-) -> Vec<f64> {
-    (0..x.ncols())
-        .map(|c| {
-            let xc: Vec<f64> = x.col(c).iter().copied().collect();
-            let mut kx = vec![0.0; xc.len()];
-            k_apply(&xc, &mut kx);
-            let (mut num, mut den) = (0.0f64, 0.0f64);
-            for (i, v) in kx.iter().enumerate() {
-                num += (v - b[(i, c)]).powi(2);
-                den += b[(i, c)].powi(2);
-            }
-            (num / den).sqrt()
-        })
-        .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::super::lanczos::{ShiftedFactor, SplitMix64};
-    use super::*;
     use crate::operator::{LaplaceBeltrami, MassKind};
-    use faer::{Mat, Par};
+    use faer::{Mat, MatRef, Par};
+
+    /// `‖K x − b‖ / ‖b‖` column by column: `k_apply` gives `K x`.
+    fn relative_solve_errors(
+        x: MatRef<'_, f64>,
+        b: MatRef<'_, f64>,
+        k_apply: impl Fn(&[f64], &mut [f64]),
+    ) -> Vec<f64> {
+        (0..x.ncols())
+            .map(|c| {
+                let xc: Vec<f64> = x.col(c).iter().copied().collect();
+                let mut kx = vec![0.0; xc.len()];
+                k_apply(&xc, &mut kx);
+                let (mut num, mut den) = (0.0f64, 0.0f64);
+                for (i, v) in kx.iter().enumerate() {
+                    num += (v - b[(i, c)]).powi(2);
+                    den += b[(i, c)].powi(2);
+                }
+                (num / den).sqrt()
+            })
+            .collect()
+    }
 
     /// `K = L + σM` solved for 11 columns (groups of 8 and 3, two threads) at a positive
     /// shift (Cholesky) and inside the spectrum (`LDLᵀ`): every residual `‖Kx − b‖/‖b‖` is
