@@ -54,11 +54,17 @@ pub(crate) struct ShiftedFactor {
 }
 
 impl ShiftedFactor {
-    /// Factorises `L + σM` (`LDLᵀ` for σ < 0), with `par` for the numeric factorisation.
-    pub(crate) fn new(op: &LaplaceBeltrami, sigma: f64, par: Par) -> Result<Self> {
+    /// Factorises `L + σM` (`LDLᵀ` for σ < 0), with `par` for the numeric factorisation and
+    /// the elimination tree split for `split_for` threads' solves ([`ColumnFactor::new`]).
+    pub(crate) fn new(
+        op: &LaplaceBeltrami,
+        sigma: f64,
+        par: Par,
+        split_for: usize,
+    ) -> Result<Self> {
         let k = Self::assemble(op, sigma)?;
         let symbolic = Self::symbolic_of(&k)?;
-        Self::numeric(k, &symbolic, sigma, par)
+        Self::numeric(k, &symbolic, sigma, par, split_for)
     }
 
     /// `L + σM` (lower triangle); its pattern is L's whatever σ is.
@@ -109,8 +115,9 @@ impl ShiftedFactor {
         symbolic: &SymbolicCholesky<usize>,
         sigma: f64,
         par: Par,
+        split_for: usize,
     ) -> Result<Self> {
-        Self::numeric(Self::assemble(op, sigma)?, symbolic, sigma, par)
+        Self::numeric(Self::assemble(op, sigma)?, symbolic, sigma, par, split_for)
     }
 
     /// The numeric factorisation of the assembled `k = L + σM`.
@@ -119,6 +126,7 @@ impl ShiftedFactor {
         symbolic: &SymbolicCholesky<usize>,
         sigma: f64,
         par: Par,
+        split_for: usize,
     ) -> Result<Self> {
         let numerical = |e: String| {
             Error::Numerical(format!(
@@ -164,7 +172,7 @@ impl ShiftedFactor {
                 .map_err(|e| format!("{e:?}"))
         };
         factorised.map_err(numerical)?;
-        let column = ColumnFactor::new(symbolic, &values, indefinite);
+        let column = ColumnFactor::new(symbolic, &values, indefinite, split_for);
         drop(values);
         let f = ShiftedFactor { column, indefinite };
         if indefinite && f.pivots().iter().any(|d| !d.is_finite() || *d == 0.0) {
@@ -193,6 +201,12 @@ impl ShiftedFactor {
     /// (Sylvester's law of inertia; M is positive definite). For a Cholesky factor, 0.
     pub(crate) fn count_below(&self) -> usize {
         self.pivots().iter().filter(|&&d| d < 0.0).count()
+    }
+
+    /// Subtrees of the factor's elimination tree swept concurrently (1: not split).
+    #[cfg(test)]
+    pub(crate) fn subtrees(&self) -> usize {
+        self.column.subtrees()
     }
 
     /// `x ← K⁻¹x`, columns split over `threads` (the factor is shared read-only).
@@ -289,9 +303,18 @@ impl<'a> ShiftInvertLanczos<'a> {
         if self.factor.is_none() && !self.solved_densely() {
             let (op, sigma, par) = (self.op, self.sigma, self.par());
             self.symbolic()?;
+            // Blocks too narrow for 8 columns on every thread are swept subtree by subtree.
+            let threads = self.solve_threads();
+            let split_for = if self.block_size().div_ceil(8) < threads {
+                threads
+            } else {
+                1
+            };
             let t0 = Instant::now();
             let symbolic = self.symbolic.as_ref().expect("made above");
-            self.factor = Some(ShiftedFactor::with_symbolic(op, symbolic, sigma, par)?);
+            self.factor = Some(ShiftedFactor::with_symbolic(
+                op, symbolic, sigma, par, split_for,
+            )?);
             self.factor_seconds += t0.elapsed().as_secs_f64();
         }
         Ok(())
@@ -404,11 +427,11 @@ impl<'a> ShiftInvertLanczos<'a> {
     }
 
     /// The Krylov block size: the option's, at most [`FILTER_BLOCK`] in a filtered solve with
-    /// a small factor.
+    /// a small factor (by the symbolic factor's size, so it is known before factorising).
     fn block_size(&self) -> usize {
         let b = self.options.block_size.clamp(1, 256);
-        match (&self.filter, &self.factor) {
-            (Some(_), Some(f)) if f.nnz() <= FILTER_SMALL_BLOCK_FACTOR => b.min(FILTER_BLOCK),
+        match (&self.filter, &self.symbolic) {
+            (Some(_), Some(s)) if s.len_val() <= FILTER_SMALL_BLOCK_FACTOR => b.min(FILTER_BLOCK),
             _ => b,
         }
     }
@@ -580,9 +603,11 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                 let nnz = self.symbolic()?.len_val();
                 if let Some((filter, sigma)) = Filter::for_band(self.op, k, nnz) {
                     self.set_shift(sigma);
-                    self.ensure_factor_shown(progress)?;
+                    // The filter first: the factor is made for its block size.
                     self.filter = Some(filter);
-                    let filtered = self.solve_band_try(k, k, progress);
+                    let filtered = self
+                        .ensure_factor_shown(progress)
+                        .and_then(|_| self.solve_band_try(k, k, progress));
                     self.filter = None;
                     match filtered {
                         Ok(Some(pairs)) => return Ok(pairs),

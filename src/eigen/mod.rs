@@ -34,6 +34,7 @@ mod dense;
 mod lanczos;
 mod ortho;
 pub mod slicing;
+mod team;
 mod trisolve;
 
 pub use block::AdapterInfo;

@@ -22,10 +22,12 @@ pub(crate) struct BlockOrtho<'m> {
 }
 
 /// Rows per chunk so that a chunk of the basis (`rows × j` f64) stays near 256 KiB (in L2;
-/// measured faster than 1 MiB and 4 MiB chunks).
+/// measured faster than 1 MiB and 4 MiB chunks), and at most 1024: the chunk's scratch
+/// (`rows × b`) then stays below glibc's mmap threshold, which this crate fixes at 128 KiB
+/// ([`super::limit_heap_retention`]), instead of being mapped and unmapped every sweep.
 fn chunk_rows(j: usize) -> usize {
     let target: usize = 32_768;
-    (target / j.max(1)).clamp(64, 8192)
+    (target / j.max(1)).clamp(64, 1024)
 }
 
 /// Largest projection of a normalised block on the basis, after the local pass, that one
@@ -89,58 +91,74 @@ impl<'m> BlockOrtho<'m> {
             .into_iter()
             .map(|(start, piece)| (start, piece.transpose_mut()))
             .collect();
-        let partial: Vec<(Mat<f64>, Mat<f64>)> = std::thread::scope(|scope| {
-            let handles: Vec<_> = pieces
-                .into_iter()
-                .map(|(r0, mut wp)| {
-                    scope.spawn(move || {
-                        let mut c = Mat::<f64>::zeros(j, b);
-                        let mut g = Mat::<f64>::zeros(b, b);
-                        let chunk = chunk_rows(j);
-                        let mut z = Mat::<f64>::zeros(chunk, b);
-                        let rows = wp.nrows();
-                        let mut i0 = 0;
-                        while i0 < rows {
-                            let len = chunk.min(rows - i0);
-                            let vr = v.submatrix(r0 + i0, 0, len, j);
-                            let mut wr = wp.rb_mut().submatrix_mut(i0, 0, len, b);
-                            if let (Some(sub), true) = (sub, j > 0) {
-                                matmul(wr.rb_mut(), Accum::Add, vr, sub, -1.0, Par::Seq);
-                            }
-                            let mut zr = z.as_mut().subrows_mut(0, len);
-                            for col in 0..b {
-                                for i in 0..len {
-                                    zr[(i, col)] = diag[r0 + i0 + i] * wr[(i, col)];
-                                }
-                            }
-                            if j_c > 0 {
-                                matmul(
-                                    c.as_mut(),
-                                    Accum::Add,
-                                    vr.transpose(),
-                                    zr.rb(),
-                                    1.0,
-                                    Par::Seq,
-                                );
-                            }
-                            matmul(
-                                g.as_mut(),
-                                Accum::Add,
-                                wr.rb().transpose(),
-                                zr.rb(),
-                                1.0,
-                                Par::Seq,
-                            );
-                            i0 += len;
-                        }
-                        (c, g)
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().expect("orthogonalisation thread"))
-                .collect()
+        let partial: Vec<(Mat<f64>, Mat<f64>)> = super::team::map(pieces, |(r0, mut wp)| {
+            let mut c = Mat::<f64>::zeros(j, b);
+            let mut g = Mat::<f64>::zeros(b, b);
+            let rows = wp.nrows();
+            if j_c == 0 {
+                // Subtraction only: nothing to fuse, so whole-piece products (a product per
+                // chunk cost more in calls and packing than it saved in cache).
+                if let (Some(sub), true) = (sub, j > 0) {
+                    matmul(
+                        wp.rb_mut(),
+                        Accum::Add,
+                        v.subrows(r0, rows),
+                        sub,
+                        -1.0,
+                        Par::Seq,
+                    );
+                }
+                let mut z = Mat::<f64>::zeros(rows, b);
+                for col in 0..b {
+                    for i in 0..rows {
+                        z[(i, col)] = diag[r0 + i] * wp[(i, col)];
+                    }
+                }
+                matmul(
+                    g.as_mut(),
+                    Accum::Replace,
+                    wp.rb().transpose(),
+                    z.as_ref(),
+                    1.0,
+                    Par::Seq,
+                );
+                return (c, g);
+            }
+            let chunk = chunk_rows(j);
+            let mut z = Mat::<f64>::zeros(chunk, b);
+            let mut i0 = 0;
+            while i0 < rows {
+                let len = chunk.min(rows - i0);
+                let vr = v.submatrix(r0 + i0, 0, len, j);
+                let mut wr = wp.rb_mut().submatrix_mut(i0, 0, len, b);
+                if let (Some(sub), true) = (sub, j > 0) {
+                    matmul(wr.rb_mut(), Accum::Add, vr, sub, -1.0, Par::Seq);
+                }
+                let mut zr = z.as_mut().subrows_mut(0, len);
+                for col in 0..b {
+                    for i in 0..len {
+                        zr[(i, col)] = diag[r0 + i0 + i] * wr[(i, col)];
+                    }
+                }
+                matmul(
+                    c.as_mut(),
+                    Accum::Add,
+                    vr.transpose(),
+                    zr.rb(),
+                    1.0,
+                    Par::Seq,
+                );
+                matmul(
+                    g.as_mut(),
+                    Accum::Add,
+                    wr.rb().transpose(),
+                    zr.rb(),
+                    1.0,
+                    Par::Seq,
+                );
+                i0 += len;
+            }
+            (c, g)
         });
         let mut c = Mat::<f64>::zeros(j, b);
         let mut g = Mat::<f64>::zeros(b, b);
@@ -149,6 +167,21 @@ impl<'m> BlockOrtho<'m> {
             g += &pg;
         }
         (c, g)
+    }
+
+    /// `w ← w·t` (t is b×b) by row pieces on the team, with `z` as scratch: a product this
+    /// small is over before a sleeping thread pool would wake.
+    fn times_small(&self, w: MatMut<'_, f64>, z: MatMut<'_, f64>, t: MatRef<'_, f64>) {
+        let threads = self.threads.min(w.nrows().div_ceil(4096)).max(1);
+        let pieces: Vec<_> = super::split_columns(w.transpose_mut(), threads)
+            .into_iter()
+            .zip(super::split_columns(z.transpose_mut(), threads))
+            .map(|((_, w), (_, z))| (w.transpose_mut(), z.transpose_mut()))
+            .collect();
+        super::team::for_each(pieces, |(mut w, mut z)| {
+            matmul(z.rb_mut(), Accum::Replace, w.rb(), t, 1.0, Par::Seq);
+            w.copy_from(z.rb());
+        });
     }
 
     /// SVQB from the Gram matrix `g = wᵀMw`: returns `t` (normalise with `w ← w·t`), `r` with
@@ -228,15 +261,7 @@ impl<'m> BlockOrtho<'m> {
             let confirm = !rounding_only;
             let (c_raw, g) = self.sweep(vf, w.rb_mut(), Some(sub.as_ref()), confirm);
             let (t, rp, bad) = Self::svqb(&g);
-            matmul(
-                z.rb_mut(),
-                Accum::Replace,
-                w.rb(),
-                t.as_ref(),
-                1.0,
-                self.par,
-            );
-            w.copy_from(z.rb());
+            self.times_small(w.rb_mut(), z.rb_mut(), t.as_ref());
             r = &rp * &r;
             // Krylov breakdown: fresh random directions, which carry no coupling (their rows
             // of r are zero); their projections are computed by the next full sweep.

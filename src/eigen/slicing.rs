@@ -107,7 +107,7 @@ fn count_below(op: &LaplaceBeltrami, beta: f64, options: &EigenOptions) -> Resul
     // A boundary exactly on an eigenvalue gives a zero pivot: nudge it.
     let mut b = beta;
     for _ in 0..4 {
-        match ShiftedFactor::new(op, -b, super::parallelism(options.threads)) {
+        match ShiftedFactor::new(op, -b, super::parallelism(options.threads), 1) {
             Ok(f) => return Ok(f.count_below()),
             Err(_) => b *= 1.0 + 1e-9,
         }

@@ -8,26 +8,63 @@
 //! right-hand sides are interleaved by rows (`W` values per row, one SIMD register for
 //! `W = 8`), so each factor entry costs one fused multiply-add on a whole row of the block:
 //! the solve streams the factor once per sweep, at memory speed.
+//!
+//! A block too narrow to give every thread 8 columns of its own (a filtered solve's blocks
+//! of 8 on small meshes) is instead split along the elimination tree: the columns are
+//! renumbered so that disjoint subtrees, one per thread, come first and the tree's top (the
+//! ancestors of them all) last. Subtrees never touch each other's rows, so each thread
+//! sweeps its subtree with all 8 columns; only the top is swept by one thread.
 
 use faer::MatMut;
 use faer::prelude::*;
 use faer::sparse::linalg::cholesky::{SymbolicCholesky, SymbolicCholeskyRaw};
+use std::collections::BinaryHeap;
+use std::ops::Range;
+use std::sync::Mutex;
 
 /// A triangular factor in compressed columns (strictly lower part) with its diagonal.
 pub(crate) struct ColumnFactor {
-    /// `fwd[i]`: the original row of permuted row i (the fill-reducing ordering).
+    /// `fwd[i]`: the original row of permuted row i (the fill-reducing ordering, then the
+    /// subtree renumbering).
     fwd: Vec<u32>,
+    /// `inv[fwd[i]] = i`.
+    inv: Vec<u32>,
     col_ptr: Vec<usize>,
+    /// Column j's entries in rows of the top are `top_from[j]..col_ptr[j + 1]` (its entries
+    /// are sorted by row); for a column of the top itself, `col_ptr[j + 1]`.
+    top_from: Vec<usize>,
     rows: Vec<u32>,
     vals: Vec<f64>,
     /// `L_jj` for a Cholesky factor, the pivots `D_j` for `LDLᵀ` (whose L has a unit diagonal).
     diag: Vec<f64>,
     unit: bool,
+    /// Column ranges `bounds[t]..bounds[t + 1]` of the independent subtrees; the top is
+    /// `bounds.last()..n`. One range (`[0, n]`) where the tree was not split.
+    bounds: Vec<usize>,
+    /// Interleaved right-hand-side buffers, kept between solves: a fresh one per solve of a
+    /// 14k-vertex mesh cost a page fault per 4 KiB and an unmap (most of the 10% of a
+    /// filtered solve's time spent in the kernel).
+    scratch: Mutex<Vec<Vec<f64>>>,
 }
 
+/// No parent in the elimination tree, or no subtree (the top).
+const NONE: u32 = u32::MAX;
+
+/// The tree is split only where that promises at least this speed-up of a sweep over the
+/// single-thread one (by the entries each thread sweeps).
+const MIN_SPLIT_GAIN: f64 = 1.3;
+
 impl ColumnFactor {
-    /// Copies faer's factor (`values` of `symbolic`; `unit`: an `LDLᵀ` factor).
-    pub(crate) fn new(symbolic: &SymbolicCholesky<usize>, values: &[f64], unit: bool) -> Self {
+    /// Copies faer's factor (`values` of `symbolic`; `unit`: an `LDLᵀ` factor), with its
+    /// tree split into subtrees for `threads` threads where that pays (1: not split; the
+    /// split costs a sort of every column, 0.14 s on a 13 M-entry factor, so only solvers
+    /// whose blocks are too narrow for a group of 8 columns per thread ask for it).
+    pub(crate) fn new(
+        symbolic: &SymbolicCholesky<usize>,
+        values: &[f64],
+        unit: bool,
+        threads: usize,
+    ) -> Self {
         let n = symbolic.nrows();
         let fwd: Vec<u32> = match symbolic.perm() {
             Some(p) => p.arrays().0.iter().map(|&i| i as u32).collect(),
@@ -78,13 +115,176 @@ impl ColumnFactor {
                 }
             }
         }
-        ColumnFactor {
+        let factor = ColumnFactor {
+            inv: inverse(&fwd),
             fwd,
+            top_from: col_ptr[1..].to_vec(),
             col_ptr,
             rows,
             vals,
             diag,
             unit,
+            bounds: vec![0, n],
+            scratch: Mutex::new(Vec::new()),
+        };
+        match factor.subtree_split(threads) {
+            Some(bin) => factor.renumbered(&bin, threads),
+            None => factor,
+        }
+    }
+
+    /// The elimination tree's parents: a column's first off-diagonal row.
+    fn parents(&self) -> Vec<u32> {
+        (0..self.nrows())
+            .map(|j| {
+                let r = &self.rows[self.col_ptr[j]..self.col_ptr[j + 1]];
+                r.iter().copied().min().unwrap_or(NONE)
+            })
+            .collect()
+    }
+
+    /// Each column's subtree (0..threads) or [`NONE`] for the top, where splitting the tree
+    /// over `threads` threads promises [`MIN_SPLIT_GAIN`].
+    ///
+    /// The top grows from the roots down, always by the heaviest remaining subtree (its root
+    /// joins the top, its children become subtrees), and the subtrees are dealt to the
+    /// threads heaviest first (LPT). The split kept is the one whose estimated sweep — the
+    /// top's entries plus the heaviest thread's — is least.
+    fn subtree_split(&self, threads: usize) -> Option<Vec<u32>> {
+        let n = self.nrows();
+        if threads < 2 || n < 2 {
+            return None;
+        }
+        let parent = self.parents();
+        let cost: Vec<u64> = (0..n)
+            .map(|j| (self.col_ptr[j + 1] - self.col_ptr[j] + 1) as u64)
+            .collect();
+        // Subtree weights (a parent's index exceeds its children's) and child lists.
+        let mut weight = cost.clone();
+        let mut child_count = vec![0usize; n + 1];
+        for j in 0..n {
+            if parent[j] != NONE {
+                weight[parent[j] as usize] += weight[j];
+                child_count[parent[j] as usize] += 1;
+            }
+        }
+        let mut child_ptr = vec![0usize; n + 1];
+        for j in 0..n {
+            child_ptr[j + 1] = child_ptr[j] + child_count[j];
+        }
+        let mut fill = child_ptr.clone();
+        let mut children = vec![0u32; child_ptr[n]];
+        for (j, &p) in parent.iter().enumerate() {
+            if p != NONE {
+                children[fill[p as usize]] = j as u32;
+                fill[p as usize] += 1;
+            }
+        }
+        let total: u64 = cost.iter().sum();
+        let mut heap: BinaryHeap<(u64, u32)> = (0..n)
+            .filter(|&j| parent[j] == NONE)
+            .map(|j| (weight[j], j as u32))
+            .collect();
+        let mut top_work = 0u64;
+        let mut expanded: Vec<u32> = Vec::new();
+        let (mut best, mut best_len) = (total, 0usize);
+        // Bounded: the top of a mesh's tree is a few separators (hundreds of columns).
+        for _ in 0..n.min(1 << 16) {
+            // Every later split costs at least the top plus an even share of the rest.
+            if top_work + (total - top_work).div_ceil(threads as u64) >= best {
+                break;
+            }
+            let estimate = top_work + lpt(&heap, threads).0;
+            if estimate < best {
+                (best, best_len) = (estimate, expanded.len());
+            }
+            let Some((_, j)) = heap.pop() else { break };
+            top_work += cost[j as usize];
+            expanded.push(j);
+            let j = j as usize;
+            for &c in &children[child_ptr[j]..child_ptr[j + 1]] {
+                heap.push((weight[c as usize], c));
+            }
+        }
+        if (total as f64) < MIN_SPLIT_GAIN * best as f64 {
+            return None;
+        }
+        // The kept split: the top is the first `best_len` expanded columns.
+        let mut bin = vec![NONE; n];
+        let mut in_top = vec![false; n];
+        expanded[..best_len]
+            .iter()
+            .for_each(|&j| in_top[j as usize] = true);
+        let roots: BinaryHeap<(u64, u32)> = (0..n)
+            .filter(|&j| !in_top[j] && (parent[j] == NONE || in_top[parent[j] as usize]))
+            .map(|j| (weight[j], j as u32))
+            .collect();
+        for (root, t) in lpt(&roots, threads).1 {
+            bin[root as usize] = t;
+        }
+        for j in (0..n).rev() {
+            if !in_top[j] && bin[j] == NONE {
+                bin[j] = bin[parent[j] as usize];
+            }
+        }
+        Some(bin)
+    }
+
+    /// The factor with its columns renumbered: subtree 0's, subtree 1's, …, then the top's
+    /// (each in its old order, which keeps every column after its descendants, so the factor
+    /// stays lower triangular), and its entries sorted by their new rows.
+    fn renumbered(self, bin: &[u32], threads: usize) -> Self {
+        let n = self.nrows();
+        let mut old_of_new: Vec<u32> = Vec::with_capacity(n);
+        let mut bounds = vec![0];
+        for t in 0..threads as u32 {
+            old_of_new.extend((0..n as u32).filter(|&j| bin[j as usize] == t));
+            bounds.push(old_of_new.len());
+        }
+        old_of_new.extend((0..n as u32).filter(|&j| bin[j as usize] == NONE));
+        let top_start = *bounds.last().expect("one bound at least");
+        let mut new_of_old = vec![0u32; n];
+        for (new, &old) in old_of_new.iter().enumerate() {
+            new_of_old[old as usize] = new as u32;
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut top_from = Vec::with_capacity(n);
+        let mut rows = Vec::with_capacity(self.rows.len());
+        let mut vals = Vec::with_capacity(self.vals.len());
+        let mut entries: Vec<(u32, f64)> = Vec::new();
+        col_ptr.push(0);
+        for (new, &old) in old_of_new.iter().enumerate() {
+            let (lo, hi) = (self.col_ptr[old as usize], self.col_ptr[old as usize + 1]);
+            entries.clear();
+            entries.extend(
+                self.rows[lo..hi]
+                    .iter()
+                    .zip(&self.vals[lo..hi])
+                    .map(|(&r, &v)| (new_of_old[r as usize], v)),
+            );
+            entries.sort_unstable_by_key(|e| e.0);
+            let first_top = entries.partition_point(|e| (e.0 as usize) < top_start);
+            rows.extend(entries.iter().map(|e| e.0));
+            vals.extend(entries.iter().map(|e| e.1));
+            top_from.push(if new < top_start {
+                col_ptr[new] + first_top
+            } else {
+                rows.len()
+            });
+            col_ptr.push(rows.len());
+        }
+        let fwd: Vec<u32> = old_of_new.iter().map(|&o| self.fwd[o as usize]).collect();
+        ColumnFactor {
+            inv: inverse(&fwd),
+            fwd,
+            col_ptr,
+            top_from,
+            rows,
+            vals,
+            diag: old_of_new.iter().map(|&o| self.diag[o as usize]).collect(),
+            unit: self.unit,
+            bounds,
+            scratch: Mutex::new(Vec::new()),
         }
     }
 
@@ -102,11 +302,23 @@ impl ColumnFactor {
         &self.diag
     }
 
-    /// `x ← K⁻¹x` for every column of `x`, the columns split into groups of at most 8 over
-    /// `threads` threads (the factor is shared read-only).
+    /// Subtrees swept concurrently (1: the tree was not split).
+    pub(crate) fn subtrees(&self) -> usize {
+        self.bounds.len() - 1
+    }
+
+    /// `x ← K⁻¹x` for every column of `x`: groups of at most 8 columns on `threads` threads
+    /// (the factor is shared read-only), or, with fewer groups than threads and a split
+    /// tree, each group swept by all the subtrees' threads at once.
     pub(crate) fn solve_in_place(&self, x: MatMut<'_, f64>, threads: usize) {
         let k = x.ncols();
         if k == 0 {
+            return;
+        }
+        if k.div_ceil(8) < threads && threads >= 2 && self.subtrees() >= 2 {
+            for (_, part) in super::split_columns(x, k.div_ceil(8)) {
+                self.solve_group(part, true);
+            }
             return;
         }
         let groups = k.div_ceil(8).max(threads.min(k)).min(k);
@@ -114,7 +326,7 @@ impl ColumnFactor {
         let threads = threads.clamp(1, parts.len());
         if threads == 1 {
             for (_, part) in parts {
-                self.solve_group(part);
+                self.solve_group(part, false);
             }
             return;
         }
@@ -123,108 +335,196 @@ impl ColumnFactor {
         for (g, (_, part)) in parts.into_iter().enumerate() {
             per_thread[g % threads].push(part);
         }
-        std::thread::scope(|scope| {
-            for group in per_thread {
-                scope.spawn(move || {
-                    for part in group {
-                        self.solve_group(part);
-                    }
-                });
+        super::team::for_each(per_thread, |group| {
+            for part in group {
+                self.solve_group(part, false);
             }
         });
     }
 
-    /// One group of at most 8 columns, interleaved into a row-major buffer of a fixed width.
-    fn solve_group(&self, x: MatMut<'_, f64>) {
+    /// One group of at most 8 columns, interleaved into a row-major buffer of a fixed width
+    /// (`split`: swept subtree by subtree on threads of their own).
+    fn solve_group(&self, x: MatMut<'_, f64>, split: bool) {
         match x.ncols() {
             0 => {}
-            1 => self.solve_width::<1>(x),
-            2 => self.solve_width::<2>(x),
-            3 | 4 => self.solve_width::<4>(x),
-            _ => self.solve_width::<8>(x),
+            1 => self.solve_width::<1>(x, split),
+            2 => self.solve_width::<2>(x, split),
+            3 | 4 => self.solve_width::<4>(x, split),
+            _ => self.solve_width::<8>(x, split),
         }
     }
 
-    fn solve_width<const W: usize>(&self, mut x: MatMut<'_, f64>) {
+    /// A buffer of `len` values (`zeroed`, or holding whatever it held), from those kept by
+    /// earlier solves where one is free.
+    fn take_buffer(&self, len: usize, zeroed: bool) -> Vec<f64> {
+        let mut buffer = self
+            .scratch
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .pop()
+            .unwrap_or_default();
+        if zeroed {
+            buffer.clear();
+        }
+        buffer.resize(len, 0.0);
+        buffer
+    }
+
+    fn give_back_buffer(&self, buffer: Vec<f64>) {
+        self.scratch
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(buffer);
+    }
+
+    fn solve_width<const W: usize>(&self, mut x: MatMut<'_, f64>, split: bool) {
         let n = self.nrows();
-        let k = x.ncols();
-        debug_assert!(k <= W && x.nrows() == n);
-        let mut y = vec![[0.0f64; W]; n];
-        for c in 0..k {
-            let col = x.rb().col(c);
-            for (yi, &f) in y.iter_mut().zip(&self.fwd) {
-                yi[c] = col[f as usize];
-            }
-        }
-        self.sweeps(&mut y);
-        for c in 0..k {
-            let mut col = x.rb_mut().col_mut(c);
-            for (yi, &f) in y.iter().zip(&self.fwd) {
-                col[f as usize] = yi[c];
-            }
-        }
-    }
-
-    /// Both sweeps, compiled for AVX-512 or AVX2 + FMA where the CPU has them (the crate is
-    /// built for baseline x86-64, whose SSE2 does 2 of a row's 8 multiply-adds at a time).
-    fn sweeps<const W: usize>(&self, y: &mut [[f64; W]]) {
-        #[cfg(target_arch = "x86_64")]
+        debug_assert!(x.ncols() <= W && x.nrows() == n);
+        // Every lane is written by the gather, so the buffer needs no zeroing.
+        let mut buffer = self.take_buffer(n * W, false);
         {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                // SAFETY: the CPU has AVX-512F and FMA (checked above).
-                unsafe { self.sweeps_avx512(y) };
-                return;
+            let y: &mut [[f64; W]] = bytemuck::cast_slice_mut(&mut buffer[..]);
+            let parts = if split { self.subtrees() } else { 1 };
+            self.gather(x.rb(), y, parts);
+            if split {
+                self.sweeps_split(y);
+            } else {
+                let top_start = self.top_start();
+                let (lower, top) = y.split_at_mut(top_start);
+                self.forward_part(lower, 0..top_start, top);
+                self.forward_part(top, top_start..n, &mut []);
+                self.scale_unit(y);
+                let (lower, top) = y.split_at_mut(top_start);
+                self.backward_part(top, top_start..n, &[]);
+                self.backward_part(lower, 0..top_start, top);
             }
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                // SAFETY: the CPU has AVX2 and FMA (checked above).
-                unsafe { self.sweeps_avx2(y) };
-                return;
-            }
+            self.scatter(y, x.rb_mut(), parts);
         }
-        // Fused multiply-adds where the target has them in hardware (aarch64 does); a
-        // baseline x86-64 build would call libm's software fma instead.
-        const HARDWARE_FMA: bool = !cfg!(target_arch = "x86_64");
-        self.forward::<W, HARDWARE_FMA>(y);
-        self.backward::<W, HARDWARE_FMA>(y);
+        self.give_back_buffer(buffer);
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,fma")]
-    fn sweeps_avx512<const W: usize>(&self, y: &mut [[f64; W]]) {
-        self.forward::<W, true>(y);
-        self.backward::<W, true>(y);
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn sweeps_avx2<const W: usize>(&self, y: &mut [[f64; W]]) {
-        self.forward::<W, true>(y);
-        self.backward::<W, true>(y);
-    }
-
-    /// `y ← L⁻¹y` (and `D⁻¹` for `LDLᵀ`), column-oriented: each solved row is scattered
-    /// into the rows below it.
-    #[inline(always)]
-    fn forward<const W: usize, const FUSED: bool>(&self, y: &mut [[f64; W]]) {
-        for j in 0..y.len() {
-            let mut yj = y[j];
-            if !self.unit {
-                let d = 1.0 / self.diag[j];
-                yj.iter_mut().for_each(|v| *v *= d);
-                y[j] = yj;
+    /// `y[i] ← x[fwd[i], ..]` (lanes past x's columns zeroed), rows in `parts` pieces on
+    /// the team: one pass over the rows, reading all of a row's columns at once.
+    fn gather<const W: usize>(&self, x: MatRef<'_, f64>, y: &mut [[f64; W]], parts: usize) {
+        let k = x.ncols();
+        let per = y.len().div_ceil(parts.max(1)).max(1);
+        let pieces: Vec<_> = y.chunks_mut(per).zip(self.fwd.chunks(per)).collect();
+        let columns: Vec<ColRef<'_, f64>> = (0..k).map(|c| x.col(c)).collect();
+        let slices: Option<Vec<&[f64]>> = columns
+            .iter()
+            .map(|c| c.try_as_col_major().map(|c| c.as_slice()))
+            .collect();
+        super::team::for_each(pieces, |(y, fwd)| {
+            for (yi, &f) in y.iter_mut().zip(fwd) {
+                let f = f as usize;
+                *yi = [0.0; W];
+                match &slices {
+                    Some(cols) => cols.iter().zip(yi.iter_mut()).for_each(|(c, v)| *v = c[f]),
+                    None => columns
+                        .iter()
+                        .zip(yi.iter_mut())
+                        .for_each(|(c, v)| *v = c[f]),
+                }
             }
-            let (lo, hi) = (self.col_ptr[j], self.col_ptr[j + 1]);
-            for (&i, &l) in self.rows[lo..hi].iter().zip(&self.vals[lo..hi]) {
-                let yi = &mut y[i as usize];
+        });
+    }
+
+    /// `x[r, ..] ← y[inv[r]]`, x's rows in `parts` pieces on the team (each writes its own).
+    fn scatter<const W: usize>(&self, y: &[[f64; W]], x: MatMut<'_, f64>, parts: usize) {
+        let k = x.ncols();
+        let pieces: Vec<_> = super::split_columns(x.transpose_mut(), parts.max(1))
+            .into_iter()
+            .map(|(r0, piece)| (r0, piece.transpose_mut()))
+            .collect();
+        super::team::for_each(pieces, |(r0, mut piece)| {
+            let rows = piece.nrows();
+            let inv = &self.inv[r0..r0 + rows];
+            (0..k).for_each(|c| {
+                let mut col = piece.rb_mut().col_mut(c);
+                match col.rb_mut().try_as_col_major_mut() {
+                    Some(col) => {
+                        for (v, &i) in col.as_slice_mut().iter_mut().zip(inv) {
+                            *v = y[i as usize][c];
+                        }
+                    }
+                    None => {
+                        for (r, &i) in inv.iter().enumerate() {
+                            col[r] = y[i as usize][c];
+                        }
+                    }
+                }
+            });
+        });
+    }
+
+    /// Both sweeps with each subtree on a thread of its own: forward, the subtrees scatter
+    /// into private copies of the top's rows (summed after), then the top; backward, the
+    /// top first, then the subtrees, which only read the top's rows.
+    fn sweeps_split<const W: usize>(&self, y: &mut [[f64; W]]) {
+        let n = self.nrows();
+        let top_start = self.top_start();
+        let mut privates: Vec<Vec<f64>> = (1..self.subtrees())
+            .map(|_| self.take_buffer((n - top_start) * W, true))
+            .collect();
+        {
+            let (lower, top) = y.split_at_mut(top_start);
+            // The first subtree scatters straight into the top's rows, the others into
+            // private copies.
+            let mut targets: Vec<&mut [[f64; W]]> = vec![top];
+            targets.extend(
+                privates
+                    .iter_mut()
+                    .map(|p| bytemuck::cast_slice_mut(&mut p[..])),
+            );
+            let work: Vec<_> = self
+                .subtree_pieces(lower)
+                .into_iter()
+                .zip(targets)
+                .collect();
+            super::team::for_each(work, |((piece, cols), target)| {
+                self.forward_part(piece, cols, target)
+            });
+        }
+        let top = &mut y[top_start..];
+        for private in &privates {
+            let private: &[[f64; W]] = bytemuck::cast_slice(&private[..]);
+            for (yi, pi) in top.iter_mut().zip(private) {
                 for c in 0..W {
-                    yi[c] = fnmadd::<FUSED>(l, yj[c], yi[c]);
+                    yi[c] += pi[c];
                 }
             }
         }
+        for private in privates {
+            self.give_back_buffer(private);
+        }
+        self.forward_part(top, top_start..n, &mut []);
+        self.scale_unit(y);
+        let (lower, top) = y.split_at_mut(top_start);
+        self.backward_part(top, top_start..n, &[]);
+        let top = &*top;
+        super::team::for_each(self.subtree_pieces(lower), |(piece, cols)| {
+            self.backward_part(piece, cols, top)
+        });
+    }
+
+    /// The subtrees' rows of `lower` (the rows before the top), with their columns.
+    fn subtree_pieces<'y, const W: usize>(
+        &self,
+        lower: &'y mut [[f64; W]],
+    ) -> Vec<(&'y mut [[f64; W]], Range<usize>)> {
+        let mut rest = lower;
+        let mut pieces = Vec::with_capacity(self.subtrees());
+        for t in 0..self.subtrees() {
+            let cols = self.bounds[t]..self.bounds[t + 1];
+            let (piece, tail) = rest.split_at_mut(cols.len());
+            pieces.push((piece, cols));
+            rest = tail;
+        }
+        pieces
+    }
+
+    /// `y ← D⁻¹y` for an `LDLᵀ` factor (between the sweeps).
+    fn scale_unit<const W: usize>(&self, y: &mut [[f64; W]]) {
         if self.unit {
             for (yj, &d) in y.iter_mut().zip(&self.diag) {
                 let d = 1.0 / d;
@@ -233,30 +533,163 @@ impl ColumnFactor {
         }
     }
 
-    /// `y ← L⁻ᵀy`, row-oriented on Lᵀ: each row gathers the solved rows below it.
+    /// [`Self::forward`] compiled for AVX-512 or AVX2 + FMA where the CPU has them (the
+    /// crate is built for baseline x86-64, whose SSE2 does 2 of a row's 8 multiply-adds at
+    /// a time).
+    fn forward_part<const W: usize>(
+        &self,
+        own: &mut [[f64; W]],
+        cols: Range<usize>,
+        top: &mut [[f64; W]],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd() == Simd::Avx512 {
+                // SAFETY: the CPU has AVX-512F and FMA (checked by `simd`).
+                unsafe { self.forward_avx512(own, cols, top) };
+                return;
+            }
+            if simd() == Simd::Avx2 {
+                // SAFETY: the CPU has AVX2 and FMA (checked by `simd`).
+                unsafe { self.forward_avx2(own, cols, top) };
+                return;
+            }
+        }
+        self.forward::<W, HARDWARE_FMA>(own, cols, top);
+    }
+
+    /// [`Self::backward`], compiled as [`Self::forward_part`].
+    fn backward_part<const W: usize>(
+        &self,
+        own: &mut [[f64; W]],
+        cols: Range<usize>,
+        top: &[[f64; W]],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd() == Simd::Avx512 {
+                // SAFETY: the CPU has AVX-512F and FMA (checked by `simd`).
+                unsafe { self.backward_avx512(own, cols, top) };
+                return;
+            }
+            if simd() == Simd::Avx2 {
+                // SAFETY: the CPU has AVX2 and FMA (checked by `simd`).
+                unsafe { self.backward_avx2(own, cols, top) };
+                return;
+            }
+        }
+        self.backward::<W, HARDWARE_FMA>(own, cols, top);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,fma")]
+    fn forward_avx512<const W: usize>(
+        &self,
+        own: &mut [[f64; W]],
+        cols: Range<usize>,
+        top: &mut [[f64; W]],
+    ) {
+        self.forward::<W, true>(own, cols, top);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn forward_avx2<const W: usize>(
+        &self,
+        own: &mut [[f64; W]],
+        cols: Range<usize>,
+        top: &mut [[f64; W]],
+    ) {
+        self.forward::<W, true>(own, cols, top);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,fma")]
+    fn backward_avx512<const W: usize>(
+        &self,
+        own: &mut [[f64; W]],
+        cols: Range<usize>,
+        top: &[[f64; W]],
+    ) {
+        self.backward::<W, true>(own, cols, top);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn backward_avx2<const W: usize>(
+        &self,
+        own: &mut [[f64; W]],
+        cols: Range<usize>,
+        top: &[[f64; W]],
+    ) {
+        self.backward::<W, true>(own, cols, top);
+    }
+
+    /// `y ← L⁻¹y` on the columns `cols` (without `D⁻¹`), column-oriented: each solved row
+    /// is scattered into the rows below it. `own` holds the rows of `cols` (and below them,
+    /// up to the top), `top` the top's rows.
     #[inline(always)]
-    fn backward<const W: usize, const FUSED: bool>(&self, y: &mut [[f64; W]]) {
-        for j in (0..y.len()).rev() {
+    fn forward<const W: usize, const FUSED: bool>(
+        &self,
+        own: &mut [[f64; W]],
+        cols: Range<usize>,
+        top: &mut [[f64; W]],
+    ) {
+        let (own_start, top_start) = (cols.start, self.top_start());
+        for j in cols {
+            let mut yj = own[j - own_start];
+            if !self.unit {
+                let d = 1.0 / self.diag[j];
+                yj.iter_mut().for_each(|v| *v *= d);
+                own[j - own_start] = yj;
+            }
+            let (lo, mid, hi) = (self.col_ptr[j], self.top_from[j], self.col_ptr[j + 1]);
+            for (&i, &l) in self.rows[lo..mid].iter().zip(&self.vals[lo..mid]) {
+                let yi = &mut own[i as usize - own_start];
+                for c in 0..W {
+                    yi[c] = fnmadd::<FUSED>(l, yj[c], yi[c]);
+                }
+            }
+            for (&i, &l) in self.rows[mid..hi].iter().zip(&self.vals[mid..hi]) {
+                let yi = &mut top[i as usize - top_start];
+                for c in 0..W {
+                    yi[c] = fnmadd::<FUSED>(l, yj[c], yi[c]);
+                }
+            }
+        }
+    }
+
+    /// `y ← L⁻ᵀy` on the columns `cols`, row-oriented on Lᵀ: each row gathers the solved rows
+    /// below it, from `own` (the rows of `cols` and below, up to the top) and `top`.
+    #[inline(always)]
+    fn backward<const W: usize, const FUSED: bool>(
+        &self,
+        own: &mut [[f64; W]],
+        cols: Range<usize>,
+        top: &[[f64; W]],
+    ) {
+        let (own_start, top_start) = (cols.start, self.top_start());
+        for j in cols.rev() {
             // Two partial sums: one chain of dependent multiply-adds would wait on each
             // one's latency.
-            let (mut s, mut t) = (y[j], [0.0f64; W]);
-            let (lo, hi) = (self.col_ptr[j], self.col_ptr[j + 1]);
-            let (rows, vals) = (&self.rows[lo..hi], &self.vals[lo..hi]);
-            let pairs = rows.len() / 2;
-            for q in 0..pairs {
-                let (ya, yb) = (&y[rows[2 * q] as usize], &y[rows[2 * q + 1] as usize]);
-                let (la, lb) = (vals[2 * q], vals[2 * q + 1]);
-                for c in 0..W {
-                    s[c] = fnmadd::<FUSED>(la, ya[c], s[c]);
-                    t[c] = fnmadd::<FUSED>(lb, yb[c], t[c]);
-                }
-            }
-            if rows.len() % 2 == 1 {
-                let (yi, l) = (&y[rows[rows.len() - 1] as usize], vals[rows.len() - 1]);
-                for c in 0..W {
-                    s[c] = fnmadd::<FUSED>(l, yi[c], s[c]);
-                }
-            }
+            let (mut s, mut t) = (own[j - own_start], [0.0f64; W]);
+            let (lo, mid, hi) = (self.col_ptr[j], self.top_from[j], self.col_ptr[j + 1]);
+            gather::<W, FUSED>(
+                &self.rows[lo..mid],
+                &self.vals[lo..mid],
+                own,
+                own_start,
+                &mut s,
+                &mut t,
+            );
+            gather::<W, FUSED>(
+                &self.rows[mid..hi],
+                &self.vals[mid..hi],
+                top,
+                top_start,
+                &mut s,
+                &mut t,
+            );
             for c in 0..W {
                 s[c] += t[c];
             }
@@ -264,9 +697,104 @@ impl ColumnFactor {
                 let d = 1.0 / self.diag[j];
                 s.iter_mut().for_each(|v| *v *= d);
             }
-            y[j] = s;
+            own[j - own_start] = s;
         }
     }
+
+    fn top_start(&self) -> usize {
+        *self.bounds.last().expect("one bound at least")
+    }
+}
+
+/// `s, t −= Σ l·y[row − offset]` over the entries, alternating between the two sums.
+#[inline(always)]
+fn gather<const W: usize, const FUSED: bool>(
+    rows: &[u32],
+    vals: &[f64],
+    y: &[[f64; W]],
+    offset: usize,
+    s: &mut [f64; W],
+    t: &mut [f64; W],
+) {
+    let pairs = rows.len() / 2;
+    for q in 0..pairs {
+        let (ya, yb) = (
+            &y[rows[2 * q] as usize - offset],
+            &y[rows[2 * q + 1] as usize - offset],
+        );
+        let (la, lb) = (vals[2 * q], vals[2 * q + 1]);
+        for c in 0..W {
+            s[c] = fnmadd::<FUSED>(la, ya[c], s[c]);
+            t[c] = fnmadd::<FUSED>(lb, yb[c], t[c]);
+        }
+    }
+    if rows.len() % 2 == 1 {
+        let (yi, l) = (
+            &y[rows[rows.len() - 1] as usize - offset],
+            vals[rows.len() - 1],
+        );
+        for c in 0..W {
+            s[c] = fnmadd::<FUSED>(l, yi[c], s[c]);
+        }
+    }
+}
+
+/// The inverse of a permutation.
+fn inverse(p: &[u32]) -> Vec<u32> {
+    let mut inv = vec![0u32; p.len()];
+    for (i, &f) in p.iter().enumerate() {
+        inv[f as usize] = i as u32;
+    }
+    inv
+}
+
+/// The LPT deal of weighted subtrees to `bins` threads (heaviest first, each to the least
+/// loaded): the heaviest thread's load and each subtree's thread.
+fn lpt(items: &BinaryHeap<(u64, u32)>, bins: usize) -> (u64, Vec<(u32, u32)>) {
+    let mut load = vec![0u64; bins];
+    let mut sorted: Vec<(u64, u32)> = items.iter().copied().collect();
+    sorted.sort_unstable_by(|a, b| b.cmp(a));
+    let deal = sorted
+        .iter()
+        .map(|&(w, j)| {
+            let t = (0..bins).min_by_key(|&t| load[t]).expect("bins ≥ 1");
+            load[t] += w;
+            (j, t as u32)
+        })
+        .collect();
+    (load.into_iter().max().unwrap_or(0), deal)
+}
+
+/// Fused multiply-adds where the target has them in hardware (aarch64 does); a baseline
+/// x86-64 build would call libm's software fma instead.
+const HARDWARE_FMA: bool = !cfg!(target_arch = "x86_64");
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Simd {
+    Avx512,
+    Avx2,
+    Baseline,
+}
+
+/// The widest of the sweeps' compiled variants this CPU runs.
+fn simd() -> Simd {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::sync::OnceLock;
+        static DETECTED: OnceLock<Simd> = OnceLock::new();
+        *DETECTED.get_or_init(|| {
+            let fma = std::arch::is_x86_feature_detected!("fma");
+            if fma && std::arch::is_x86_feature_detected!("avx512f") {
+                Simd::Avx512
+            } else if fma && std::arch::is_x86_feature_detected!("avx2") {
+                Simd::Avx2
+            } else {
+                Simd::Baseline
+            }
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    Simd::Baseline
 }
 
 /// `c − a·b`, fused where `FUSED`.
@@ -302,20 +830,35 @@ mod tests {
             .collect()
     }
 
-    /// `K = L + σM` solved for 11 columns (groups of 8 and 3, two threads) at a positive
-    /// shift (Cholesky) and inside the spectrum (`LDLᵀ`): every residual `‖Kx − b‖/‖b‖` is
-    /// at rounding level, for both a lumped and a consistent mass.
+    /// `K = L + σM` solved at a positive shift (Cholesky) and inside the spectrum (`LDLᵀ`),
+    /// with the factor's tree whole or split into two subtrees, for blocks that take every
+    /// path (groups on threads, one group on split subtrees, narrower widths): every residual
+    /// `‖Kx − b‖/‖b‖` is at rounding level, for both a lumped and a consistent mass.
     #[test]
     fn block_solves_leave_rounding_residuals_for_cholesky_and_ldlt_factors() {
         for mass in [MassKind::Lumped, MassKind::Fem] {
             let op = LaplaceBeltrami::new(&crate::mesh::icosphere(4), mass).unwrap();
             let n = op.n();
             let mut rng = SplitMix64(5);
-            // σ = 0.5 (definite) and −7.3 (between l = 2's 6 and l = 3's 12: indefinite).
-            for sigma in [0.5, -7.3] {
-                let f = ShiftedFactor::new(&op, sigma, Par::Seq).unwrap();
-                let b = Mat::<f64>::from_fn(n, 11, |_, _| rng.next_f64());
-                for threads in [1, 2] {
+            // σ = 0.5 (definite) and −7.3 (between l = 2's 6 and l = 3's 12: indefinite);
+            // the factor as one tree, and split into subtrees for two threads.
+            for (sigma, par) in [0.5, -7.3]
+                .into_iter()
+                .flat_map(|s| [(s, Par::Seq), (s, Par::rayon(2))])
+            {
+                let split = if par == Par::Seq { 1 } else { 2 };
+                let f = ShiftedFactor::new(&op, sigma, par, split).unwrap();
+                if split == 2 {
+                    assert_eq!(
+                        f.subtrees(),
+                        2,
+                        "{mass:?} σ = {sigma}: the tree was not split"
+                    );
+                }
+                // 11 columns: groups of 8 and 3 on two threads; 8 and 5: one group, swept
+                // by both subtrees' threads on a split factor.
+                for (threads, cols) in [(1, 11), (2, 11), (2, 8), (2, 5)] {
+                    let b = Mat::<f64>::from_fn(n, cols, |_, _| rng.next_f64());
                     let mut x = b.clone();
                     f.solve_in_place(x.as_mut(), threads);
                     let errors = relative_solve_errors(x.as_ref(), b.as_ref(), |x, y| {
@@ -327,7 +870,10 @@ mod tests {
                         }
                     });
                     let worst = errors.iter().cloned().fold(0.0, f64::max);
-                    assert!(worst < 1e-11, "{mass:?} σ = {sigma}: {worst:e}");
+                    assert!(
+                        worst < 1e-11,
+                        "{mass:?} σ = {sigma}, {threads} threads, {cols} columns: {worst:e}"
+                    );
                 }
             }
         }
