@@ -209,9 +209,24 @@ impl ShiftedFactor {
         self.column.subtrees()
     }
 
+    #[cfg(test)]
+    pub(crate) fn check_structure(&self) {
+        self.column.check_structure()
+    }
+
     /// `x ← K⁻¹x`, columns split over `threads` (the factor is shared read-only).
     pub(crate) fn solve_in_place(&self, out: MatMut<'_, f64>, threads: usize) {
-        self.column.solve_in_place(out, threads);
+        self.column.solve_in_place(out, threads, false);
+    }
+
+    /// [`Self::solve_in_place`] for x's rows in the factor's order ([`Self::ordering`]).
+    fn solve_in_place_ordered(&self, out: MatMut<'_, f64>, threads: usize) {
+        self.column.solve_in_place(out, threads, true);
+    }
+
+    /// `ordering()[i]`: the mesh's vertex that is row i of the factor.
+    fn ordering(&self) -> &[u32] {
+        self.column.ordering()
     }
 }
 
@@ -320,16 +335,67 @@ impl<'a> ShiftInvertLanczos<'a> {
         Ok(())
     }
 
-    /// `out = C x = K⁻¹ M x`.
-    fn apply(&self, x: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
-        mass_apply(&self.op.mass, x, out.rb_mut());
-        self.solve_in_place(out);
+    /// `out = C x = K⁻¹ M x`, in the basis' coordinates.
+    fn apply(&self, frame: &Frame, x: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
+        mass_apply(&frame.mass, x, out.rb_mut());
+        let factor = self.factor.as_ref().expect("iterative path has a factor");
+        if frame.ordered {
+            factor.solve_in_place_ordered(out, self.solve_threads());
+        } else {
+            factor.solve_in_place(out, self.solve_threads());
+        }
+    }
+
+    /// The coordinates of a band solve's basis: the factor's row order where the mass is
+    /// lumped (a diagonal is simply reordered), which spares every solve the gather and
+    /// scatter through the ordering; the mesh's otherwise.
+    fn frame(&self) -> Frame {
+        match (&self.op.mass, &self.factor) {
+            (Mass::Lumped(d), Some(f)) => Frame {
+                mass: Mass::Lumped(f.ordering().iter().map(|&i| d[i as usize]).collect()),
+                ordered: true,
+            },
+            _ => Frame {
+                mass: self.op.mass.clone(),
+                ordered: false,
+            },
+        }
+    }
+
+    /// Vectors of a basis in `frame`'s coordinates → the mesh's (in place, column by column).
+    fn to_mesh_order(&self, frame: &Frame, y: MatMut<'_, f64>) {
+        if !frame.ordered {
+            return;
+        }
+        let order = self
+            .factor
+            .as_ref()
+            .expect("an ordered frame has a factor")
+            .ordering();
+        let parts = self.solve_threads().min(y.ncols());
+        let pieces: Vec<_> = super::split_columns(y, parts)
+            .into_iter()
+            .map(|(_, p)| p)
+            .collect();
+        super::team::for_each(pieces, |mut piece| {
+            let mut row = vec![0.0; piece.nrows()];
+            for c in 0..piece.ncols() {
+                let mut col = piece.rb_mut().col_mut(c);
+                for (i, &o) in order.iter().enumerate() {
+                    row[o as usize] = col[i];
+                }
+                for (i, &v) in row.iter().enumerate() {
+                    col[i] = v;
+                }
+            }
+        });
     }
 
     /// `out = T_d(2C/a − I) x` by the three-term recurrence `T_{j+1} = 2(2C/a − I)T_j −
     /// T_{j−1}`: one application of C per degree; `prev` and `cur` are N×b scratch.
     fn apply_filtered(
         &self,
+        frame: &Frame,
         f: Filter,
         x: MatRef<'_, f64>,
         mut out: MatMut<'_, f64>,
@@ -339,7 +405,7 @@ impl<'a> ShiftInvertLanczos<'a> {
         let s = 2.0 / f.a;
         prev.copy_from(x);
         // T_1 x = (2C/a − I) x.
-        self.apply(x, cur.as_mut());
+        self.apply(frame, x, cur.as_mut());
         for j in 0..x.ncols() {
             let xc = x.col(j);
             let mut cc = cur.col_mut(j);
@@ -348,7 +414,7 @@ impl<'a> ShiftInvertLanczos<'a> {
             }
         }
         for _ in 1..f.degree {
-            self.apply(cur.as_ref(), out.rb_mut());
+            self.apply(frame, cur.as_ref(), out.rb_mut());
             // prev ← T_{j+1} = 2(s·C T_j − T_j) − T_{j−1}, then swap: cur holds T_{j+1}.
             for j in 0..x.ncols() {
                 let (oc, cc) = (out.rb().col(j), cur.col(j));
@@ -770,7 +836,8 @@ impl ShiftInvertLanczos<'_> {
         let mut v = workspace.subcols_mut(0, columns);
         // Kept Ritz vectors after a restart; m − keep must be whole blocks.
         let keep = m - ((m - k) / 2).div_ceil(b).max(1) * b;
-        let ortho = BlockOrtho::new(&self.op.mass, self.options.threads);
+        let frame = self.frame();
+        let ortho = BlockOrtho::new(&frame.mass, self.options.threads);
         let mut stats = SolveStats {
             backend: "cpu".into(),
             method: match self.filter {
@@ -811,7 +878,7 @@ impl ShiftInvertLanczos<'_> {
             // L multiplies it by λ up to the mesh's largest: a random start left residuals
             // of ~1e-8 for a polish step to remove (k = 300 on 41k vertices).
             for _ in 0..2 {
-                self.apply(v.rb().subcols(0, b), z.as_mut());
+                self.apply(&frame, v.rb().subcols(0, b), z.as_mut());
                 v.as_mut().subcols_mut(0, b).copy_from(z.rb());
             }
             stats.operator_applications += 2 * b;
@@ -842,11 +909,11 @@ impl ShiftInvertLanczos<'_> {
                 let w = rest.rb_mut().subcols_mut(0, b);
                 match (self.filter, terms.as_mut()) {
                     (Some(f), Some((prev, cur))) => {
-                        self.apply_filtered(f, x, w, prev, cur);
+                        self.apply_filtered(&frame, f, x, w, prev, cur);
                         stats.operator_applications += b * f.degree;
                     }
                     _ => {
-                        self.apply(x, w);
+                        self.apply(&frame, x, w);
                         stats.operator_applications += b;
                     }
                 }
@@ -931,6 +998,7 @@ impl ShiftInvertLanczos<'_> {
             stats.rayleigh_ritz_seconds += t.elapsed().as_secs_f64();
             if done {
                 let t = Instant::now();
+                self.to_mesh_order(&frame, v.as_mut().subcols_mut(0, k));
                 let y = v.as_ref().subcols(0, k);
                 let (mut values, mut residuals) =
                     super::rayleigh_quotients_and_residuals(self.op, y);
@@ -978,6 +1046,14 @@ impl ShiftInvertLanczos<'_> {
             self.options.max_restarts
         )))
     }
+}
+
+/// The coordinates a band solve's basis is kept in ([`ShiftInvertLanczos::frame`]).
+struct Frame {
+    /// The mass in those coordinates.
+    mass: Mass,
+    /// Rows in the factor's order (else the mesh's).
+    ordered: bool,
 }
 
 /// A band solve's values, residuals and statistics (its vectors are in its workspace).

@@ -262,8 +262,19 @@ impl ColumnFactor {
                     .zip(&self.vals[lo..hi])
                     .map(|(&r, &v)| (new_of_old[r as usize], v)),
             );
-            entries.sort_unstable_by_key(|e| e.0);
-            let first_top = entries.partition_point(|e| (e.0 as usize) < top_start);
+            // The renumbering keeps the order within a subtree and within the top, so a
+            // stable partition (the subtree's rows, then the top's) sorts the column.
+            let mut top_part: Vec<(u32, f64)> = Vec::new();
+            entries.retain(|&e| {
+                let own = (e.0 as usize) < top_start;
+                if !own {
+                    top_part.push(e);
+                }
+                own
+            });
+            let first_top = entries.len();
+            entries.extend_from_slice(&top_part);
+            debug_assert!(entries.is_sorted_by_key(|e| e.0));
             rows.extend(entries.iter().map(|e| e.0));
             vals.extend(entries.iter().map(|e| e.1));
             top_from.push(if new < top_start {
@@ -310,14 +321,18 @@ impl ColumnFactor {
     /// `x ← K⁻¹x` for every column of `x`: groups of at most 8 columns on `threads` threads
     /// (the factor is shared read-only), or, with fewer groups than threads and a split
     /// tree, each group swept by all the subtrees' threads at once.
-    pub(crate) fn solve_in_place(&self, x: MatMut<'_, f64>, threads: usize) {
+    ///
+    /// `ordered`: x's rows are in the factor's own order ([`Self::ordering`]), which spares
+    /// the gather and scatter through the ordering (a third of an 8-column solve's time on
+    /// a 14k-vertex mesh).
+    pub(crate) fn solve_in_place(&self, x: MatMut<'_, f64>, threads: usize, ordered: bool) {
         let k = x.ncols();
         if k == 0 {
             return;
         }
         if k.div_ceil(8) < threads && threads >= 2 && self.subtrees() >= 2 {
             for (_, part) in super::split_columns(x, k.div_ceil(8)) {
-                self.solve_group(part, true);
+                self.solve_group(part, true, ordered);
             }
             return;
         }
@@ -326,7 +341,7 @@ impl ColumnFactor {
         let threads = threads.clamp(1, parts.len());
         if threads == 1 {
             for (_, part) in parts {
-                self.solve_group(part, false);
+                self.solve_group(part, false, ordered);
             }
             return;
         }
@@ -337,21 +352,26 @@ impl ColumnFactor {
         }
         super::team::for_each(per_thread, |group| {
             for part in group {
-                self.solve_group(part, false);
+                self.solve_group(part, false, ordered);
             }
         });
     }
 
     /// One group of at most 8 columns, interleaved into a row-major buffer of a fixed width
     /// (`split`: swept subtree by subtree on threads of their own).
-    fn solve_group(&self, x: MatMut<'_, f64>, split: bool) {
+    fn solve_group(&self, x: MatMut<'_, f64>, split: bool, ordered: bool) {
         match x.ncols() {
             0 => {}
-            1 => self.solve_width::<1>(x, split),
-            2 => self.solve_width::<2>(x, split),
-            3 | 4 => self.solve_width::<4>(x, split),
-            _ => self.solve_width::<8>(x, split),
+            1 => self.solve_width::<1>(x, split, ordered),
+            2 => self.solve_width::<2>(x, split, ordered),
+            3 | 4 => self.solve_width::<4>(x, split, ordered),
+            _ => self.solve_width::<8>(x, split, ordered),
         }
+    }
+
+    /// `fwd[i]`: the row of a vector in the mesh's order that is row i in the factor's.
+    pub(crate) fn ordering(&self) -> &[u32] {
+        &self.fwd
     }
 
     /// A buffer of `len` values (`zeroed`, or holding whatever it held), from those kept by
@@ -377,7 +397,7 @@ impl ColumnFactor {
             .push(buffer);
     }
 
-    fn solve_width<const W: usize>(&self, mut x: MatMut<'_, f64>, split: bool) {
+    fn solve_width<const W: usize>(&self, mut x: MatMut<'_, f64>, split: bool, ordered: bool) {
         let n = self.nrows();
         debug_assert!(x.ncols() <= W && x.nrows() == n);
         // Every lane is written by the gather, so the buffer needs no zeroing.
@@ -385,7 +405,7 @@ impl ColumnFactor {
         {
             let y: &mut [[f64; W]] = bytemuck::cast_slice_mut(&mut buffer[..]);
             let parts = if split { self.subtrees() } else { 1 };
-            self.gather(x.rb(), y, parts);
+            self.gather(x.rb(), y, parts, ordered);
             if split {
                 self.sweeps_split(y);
             } else {
@@ -398,25 +418,37 @@ impl ColumnFactor {
                 self.backward_part(top, top_start..n, &[]);
                 self.backward_part(lower, 0..top_start, top);
             }
-            self.scatter(y, x.rb_mut(), parts);
+            self.scatter(y, x.rb_mut(), parts, ordered);
         }
         self.give_back_buffer(buffer);
     }
 
-    /// `y[i] ← x[fwd[i], ..]` (lanes past x's columns zeroed), rows in `parts` pieces on
-    /// the team: one pass over the rows, reading all of a row's columns at once.
-    fn gather<const W: usize>(&self, x: MatRef<'_, f64>, y: &mut [[f64; W]], parts: usize) {
+    /// `y[i] ← x[fwd[i], ..]` (`x[i, ..]` where `ordered`; lanes past x's columns zeroed),
+    /// rows in `parts` pieces on the team: one pass over the rows, reading all of a row's
+    /// columns at once.
+    fn gather<const W: usize>(
+        &self,
+        x: MatRef<'_, f64>,
+        y: &mut [[f64; W]],
+        parts: usize,
+        ordered: bool,
+    ) {
         let k = x.ncols();
         let per = y.len().div_ceil(parts.max(1)).max(1);
-        let pieces: Vec<_> = y.chunks_mut(per).zip(self.fwd.chunks(per)).collect();
+        let pieces: Vec<_> = y.chunks_mut(per).enumerate().collect();
         let columns: Vec<ColRef<'_, f64>> = (0..k).map(|c| x.col(c)).collect();
         let slices: Option<Vec<&[f64]>> = columns
             .iter()
             .map(|c| c.try_as_col_major().map(|c| c.as_slice()))
             .collect();
-        super::team::for_each(pieces, |(y, fwd)| {
-            for (yi, &f) in y.iter_mut().zip(fwd) {
-                let f = f as usize;
+        super::team::for_each(pieces, |(piece, y)| {
+            let r0 = piece * per;
+            for (i, yi) in y.iter_mut().enumerate() {
+                let f = if ordered {
+                    r0 + i
+                } else {
+                    self.fwd[r0 + i] as usize
+                };
                 *yi = [0.0; W];
                 match &slices {
                     Some(cols) => cols.iter().zip(yi.iter_mut()).for_each(|(c, v)| *v = c[f]),
@@ -429,8 +461,15 @@ impl ColumnFactor {
         });
     }
 
-    /// `x[r, ..] ← y[inv[r]]`, x's rows in `parts` pieces on the team (each writes its own).
-    fn scatter<const W: usize>(&self, y: &[[f64; W]], x: MatMut<'_, f64>, parts: usize) {
+    /// `x[r, ..] ← y[inv[r]]` (`y[r]` where `ordered`), x's rows in `parts` pieces on the
+    /// team (each writes its own).
+    fn scatter<const W: usize>(
+        &self,
+        y: &[[f64; W]],
+        x: MatMut<'_, f64>,
+        parts: usize,
+        ordered: bool,
+    ) {
         let k = x.ncols();
         let pieces: Vec<_> = super::split_columns(x.transpose_mut(), parts.max(1))
             .into_iter()
@@ -441,6 +480,12 @@ impl ColumnFactor {
             let inv = &self.inv[r0..r0 + rows];
             (0..k).for_each(|c| {
                 let mut col = piece.rb_mut().col_mut(c);
+                if ordered {
+                    for (r, yi) in y[r0..r0 + rows].iter().enumerate() {
+                        col[r] = yi[c];
+                    }
+                    return;
+                }
                 match col.rb_mut().try_as_col_major_mut() {
                     Some(col) => {
                         for (v, &i) in col.as_slice_mut().iter_mut().zip(inv) {
@@ -701,6 +746,34 @@ impl ColumnFactor {
         }
     }
 
+    /// Panics unless every column's rows are sorted and below its own, a subtree column's
+    /// rows lie in its subtree up to `top_from` and in the top after, and a top column's in
+    /// the top.
+    #[cfg(test)]
+    pub(crate) fn check_structure(&self) {
+        let top_start = self.top_start();
+        for j in 0..self.nrows() {
+            let (lo, mid, hi) = (self.col_ptr[j], self.top_from[j], self.col_ptr[j + 1]);
+            let rows = &self.rows[lo..hi];
+            assert!(
+                rows.is_sorted() && rows.iter().all(|&r| r as usize > j),
+                "column {j}"
+            );
+            if j < top_start {
+                let t = self.bounds.partition_point(|&b| b <= j) - 1;
+                let own = self.bounds[t]..self.bounds[t + 1];
+                assert!(
+                    self.rows[lo..mid]
+                        .iter()
+                        .all(|&r| own.contains(&(r as usize)))
+                );
+                assert!(self.rows[mid..hi].iter().all(|&r| r as usize >= top_start));
+            } else {
+                assert_eq!(mid, hi, "column {j} of the top");
+            }
+        }
+    }
+
     fn top_start(&self) -> usize {
         *self.bounds.last().expect("one bound at least")
     }
@@ -855,6 +928,7 @@ mod tests {
                         "{mass:?} σ = {sigma}: the tree was not split"
                     );
                 }
+                f.check_structure();
                 // 11 columns: groups of 8 and 3 on two threads; 8 and 5: one group, swept
                 // by both subtrees' threads on a split factor.
                 for (threads, cols) in [(1, 11), (2, 11), (2, 8), (2, 5)] {
