@@ -20,6 +20,7 @@ use faer::prelude::*;
 use faer::sparse::linalg::cholesky::{SymbolicCholesky, factorize_symbolic_cholesky};
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Accum, Mat, MatMut, MatRef, Par, Side};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// The CPU backend: factorise once, then solve for any k.
@@ -28,11 +29,14 @@ pub struct ShiftInvertLanczos<'a> {
     options: EigenOptions,
     sigma: f64,
     factor: Option<ShiftedFactor>,
-    /// The ordering and symbolic factor, shared by the factorisations at every shift.
-    symbolic: Option<SymbolicCholesky<usize>>,
+    /// The ordering and symbolic factor, shared by the factorisations at every shift (and
+    /// with a sliced solve's slices and inertia counts).
+    symbolic: Option<Arc<SymbolicCholesky<usize>>>,
     factor_seconds: f64,
     /// The Chebyshev filter of the band solve under way (None: plain shift-invert).
     filter: Option<Filter>,
+    /// Solving a slice of a sliced solve ([`Self::into_slice`]): a smooth start block.
+    slice: bool,
 }
 
 /// Meshes up to this size go to a dense solver (no factorisation is made for them).
@@ -56,6 +60,7 @@ pub(crate) struct ShiftedFactor {
 impl ShiftedFactor {
     /// Factorises `L + σM` (`LDLᵀ` for σ < 0), with `par` for the numeric factorisation and
     /// the elimination tree split for `split_for` threads' solves ([`ColumnFactor::new`]).
+    #[cfg(test)]
     pub(crate) fn new(
         op: &LaplaceBeltrami,
         sigma: f64,
@@ -246,15 +251,20 @@ impl<'a> ShiftInvertLanczos<'a> {
             symbolic: None,
             factor_seconds: 0.0,
             filter: None,
+            slice: false,
         })
     }
 
     /// Factorises `L + σM` for any σ: σ > 0 gives the lowest pairs, σ = −c the pairs
     /// nearest c (`solve` then returns the k eigenvalues nearest c, ascending).
+    ///
+    /// `symbolic`: the symbolic factor of another solver on the same operator (its ordering
+    /// serves every shift), or None to make one.
     pub(crate) fn with_shift(
         op: &'a LaplaceBeltrami,
         options: EigenOptions,
         sigma: f64,
+        symbolic: Option<Arc<SymbolicCholesky<usize>>>,
         progress: &Progress,
     ) -> Result<Self> {
         let mut this = ShiftInvertLanczos {
@@ -262,9 +272,10 @@ impl<'a> ShiftInvertLanczos<'a> {
             options,
             sigma,
             factor: None,
-            symbolic: None,
+            symbolic,
             factor_seconds: 0.0,
             filter: None,
+            slice: false,
         };
         this.ensure_factor_shown(progress)?;
         Ok(this)
@@ -286,11 +297,12 @@ impl<'a> ShiftInvertLanczos<'a> {
         }
     }
 
-    /// The symbolic factor (made on first use).
-    fn symbolic(&mut self) -> Result<&SymbolicCholesky<usize>> {
+    /// The symbolic factor (made on first use), shareable with other solvers on the same
+    /// operator.
+    pub(crate) fn symbolic(&mut self) -> Result<&Arc<SymbolicCholesky<usize>>> {
         if self.symbolic.is_none() {
             let t0 = Instant::now();
-            self.symbolic = Some(ShiftedFactor::analyse(self.op)?);
+            self.symbolic = Some(Arc::new(ShiftedFactor::analyse(self.op)?));
             self.factor_seconds += t0.elapsed().as_secs_f64();
         }
         Ok(self.symbolic.as_ref().expect("made above"))
@@ -698,19 +710,32 @@ impl ShiftInvertLanczos<'_> {
         self.sigma
     }
 
-    /// Runs `f` with `threads` helper threads and the tolerance scaled by `tolerance_factor`.
+    /// Runs `f` with `threads` helper threads and the tolerance scaled by `tolerance_factor`,
+    /// as a slice ([`Self::into_slice`]).
     pub(crate) fn tuned<R>(
         &mut self,
         threads: usize,
         tolerance_factor: f64,
         f: impl FnOnce(&mut Self) -> R,
     ) -> R {
-        let saved = self.options.clone();
+        let saved = (self.options.clone(), self.slice);
         self.options.threads = threads;
         self.options.tolerance *= tolerance_factor;
+        self.slice = true;
         let r = f(self);
-        self.options = saved;
+        (self.options, self.slice) = saved;
         r
+    }
+
+    /// Marks this solver as a slice's: its band solves start from a smooth block. Slices
+    /// converge to a tenth of the tolerance, and there a random start block's
+    /// high-frequency part, which L amplifies, left 4 of 10 slices' residuals above it for
+    /// a refining step (k = 1000 on the 163k sphere: 82 s with the smooth start, 99–102 s
+    /// without). At the plain band's own tolerance the random start is the faster
+    /// (k = 100 on 163k: 6.7–7.5 s against 7.8 s, whose first f64 check then missed).
+    pub(crate) fn into_slice(mut self) -> Self {
+        self.slice = true;
+        self
     }
 
     /// The k eigenpairs nearest −σ (for σ > 0: the lowest k) in one Krylov basis.
@@ -871,12 +896,13 @@ impl ShiftInvertLanczos<'_> {
                 v[(i, j)] = rng.next_f64();
             }
         }
-        if self.filter.is_some() {
+        if self.filter.is_some() || self.slice {
             // A smooth start block, C² of a random one. The filter neither damps nor grows
             // the high-frequency bulk (|p| ≤ 1 there), so whatever of it the start block
             // holds stays in the Ritz vectors at the level of their filtered residual, and
             // L multiplies it by λ up to the mesh's largest: a random start left residuals
-            // of ~1e-8 for a polish step to remove (k = 300 on 41k vertices).
+            // of ~1e-8 for a polish step to remove (k = 300 on 41k vertices). Slices: see
+            // [`Self::into_slice`].
             for _ in 0..2 {
                 self.apply(&frame, v.rb().subcols(0, b), z.as_mut());
                 v.as_mut().subcols_mut(0, b).copy_from(z.rb());

@@ -95,35 +95,6 @@ impl<'m> BlockOrtho<'m> {
             let mut c = Mat::<f64>::zeros(j, b);
             let mut g = Mat::<f64>::zeros(b, b);
             let rows = wp.nrows();
-            if j_c == 0 {
-                // Subtraction only: nothing to fuse, so whole-piece products (a product per
-                // chunk cost more in calls and packing than it saved in cache).
-                if let (Some(sub), true) = (sub, j > 0) {
-                    matmul(
-                        wp.rb_mut(),
-                        Accum::Add,
-                        v.subrows(r0, rows),
-                        sub,
-                        -1.0,
-                        Par::Seq,
-                    );
-                }
-                let mut z = Mat::<f64>::zeros(rows, b);
-                for col in 0..b {
-                    for i in 0..rows {
-                        z[(i, col)] = diag[r0 + i] * wp[(i, col)];
-                    }
-                }
-                matmul(
-                    g.as_mut(),
-                    Accum::Replace,
-                    wp.rb().transpose(),
-                    z.as_ref(),
-                    1.0,
-                    Par::Seq,
-                );
-                return (c, g);
-            }
             let chunk = chunk_rows(j);
             let mut z = Mat::<f64>::zeros(chunk, b);
             let mut i0 = 0;
@@ -140,14 +111,16 @@ impl<'m> BlockOrtho<'m> {
                         zr[(i, col)] = diag[r0 + i0 + i] * wr[(i, col)];
                     }
                 }
-                matmul(
-                    c.as_mut(),
-                    Accum::Add,
-                    vr.transpose(),
-                    zr.rb(),
-                    1.0,
-                    Par::Seq,
-                );
+                if j_c > 0 {
+                    matmul(
+                        c.as_mut(),
+                        Accum::Add,
+                        vr.transpose(),
+                        zr.rb(),
+                        1.0,
+                        Par::Seq,
+                    );
+                }
                 matmul(
                     g.as_mut(),
                     Accum::Add,

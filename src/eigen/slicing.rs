@@ -30,7 +30,9 @@ use crate::operator::LaplaceBeltrami;
 use crate::progress::Progress;
 use faer::Mat;
 use faer::prelude::*;
+use faer::sparse::linalg::cholesky::SymbolicCholesky;
 use serde::Serialize;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// When to slice.
@@ -62,6 +64,9 @@ pub struct SliceStats {
     pub operator_applications: usize,
     /// Columns of its Krylov basis.
     pub basis_size: usize,
+    /// Whether its converged pairs needed the refining step (a step of inverse iteration)
+    /// to reach the tolerance in f64.
+    pub polished: bool,
     /// Seconds: factorisation and solve.
     pub seconds: f64,
 }
@@ -103,11 +108,17 @@ fn guard(pairs: usize) -> usize {
 }
 
 /// Eigenvalues below β (inertia of `L − βM`).
-fn count_below(op: &LaplaceBeltrami, beta: f64, options: &EigenOptions) -> Result<usize> {
+fn count_below(
+    op: &LaplaceBeltrami,
+    symbolic: &SymbolicCholesky<usize>,
+    beta: f64,
+    options: &EigenOptions,
+) -> Result<usize> {
     // A boundary exactly on an eigenvalue gives a zero pivot: nudge it.
     let mut b = beta;
     for _ in 0..4 {
-        match ShiftedFactor::new(op, -b, super::parallelism(options.threads), 1) {
+        let par = super::parallelism(options.threads);
+        match ShiftedFactor::with_symbolic(op, symbolic, -b, par, 1) {
             Ok(f) => return Ok(f.count_below()),
             Err(_) => b *= 1.0 + 1e-9,
         }
@@ -141,6 +152,9 @@ pub(crate) fn solve(
     let n = op.n();
     // The result and one slice's basis, before any factorisation is made.
     super::check_solve_memory(n, k, false, k + 3 * (s + guard(s)) + 64)?;
+    // One fill-reducing ordering for every count and slice (0.22-0.3 s of each 0.7 s
+    // factorisation on 163k vertices, ~20 of them at k = 1000).
+    let symbolic = band.symbolic()?.clone();
     let cores = super::available_cores();
     let total_threads = if options.threads == 0 {
         cores
@@ -164,7 +178,7 @@ pub(crate) fn solve(
         b.sort_by(f64::total_cmp);
         b
     };
-    let mut counts = par_counts(op, &boundaries, total_threads, options, progress)?;
+    let mut counts = par_counts(op, &symbolic, &boundaries, total_threads, options, progress)?;
     for _ in 0..40 {
         let (b, c) = (*boundaries.last().unwrap(), *counts.last().unwrap());
         if c >= k {
@@ -173,7 +187,7 @@ pub(crate) fn solve(
         let density = (c.max(1) as f64) / b;
         let next = b + (s as f64 / density).max(0.05 * b);
         boundaries.push(next);
-        counts.push(count_below(op, next, options)?);
+        counts.push(count_below(op, &symbolic, next, options)?);
     }
     let Some(last) = counts.iter().position(|&c| c >= k) else {
         return Ok(None);
@@ -191,7 +205,7 @@ pub(crate) fn solve(
         );
         let target = (k + g / 4).max(c0 + 1);
         let beta = b0 + (b1 - b0) * (target - c0) as f64 / (c1 - c0) as f64;
-        let c = count_below(op, beta, options)?;
+        let c = count_below(op, &symbolic, beta, options)?;
         if c >= k {
             boundaries[last] = beta;
             counts[last] = c;
@@ -210,7 +224,7 @@ pub(crate) fn solve(
             let lower = if j == 0 { 0.0 } else { boundaries[j - 1] };
             let mid = 0.5 * (lower + boundaries[j]);
             boundaries.insert(j, mid);
-            counts.insert(j, count_below(op, mid, options)?);
+            counts.insert(j, count_below(op, &symbolic, mid, options)?);
         }
     }
     // Slices with no eigenvalue are merged into the next.
@@ -242,6 +256,7 @@ pub(crate) fn solve(
     let outcome = if jobs == 1 {
         solve_in_place(
             op,
+            &symbolic,
             &bounds,
             &below,
             k,
@@ -271,6 +286,7 @@ pub(crate) fn solve(
                     .expect("one job per slice");
                 solve_interval(
                     op,
+                    &symbolic,
                     (lo, hi, count),
                     first,
                     Placement::Copy(&mut range),
@@ -330,6 +346,7 @@ pub(crate) fn solve(
             let mut mine = mine;
             let again = solve_interval(
                 op,
+                &symbolic,
                 (bounds[a], bounds[b], below[b] - below[a]),
                 if a == 0 { Some(&band) } else { None },
                 Placement::Copy(&mut mine),
@@ -402,6 +419,7 @@ pub(crate) fn solve(
             pairs: below[j + 1].min(k) - below[j].min(k),
             operator_applications: part.stats.operator_applications,
             basis_size: part.stats.basis_size,
+            polished: part.stats.polished,
             seconds: part.seconds,
         })
         .collect();
@@ -437,6 +455,7 @@ fn sized_for(count: usize) -> usize {
 #[allow(clippy::too_many_arguments)]
 fn solve_interval(
     op: &LaplaceBeltrami,
+    symbolic: &Arc<SymbolicCholesky<usize>>,
     (lo, hi, count): (f64, f64, usize),
     first: Option<&std::sync::Mutex<&mut ShiftInvertLanczos<'_>>>,
     placement: Placement<'_, '_>,
@@ -476,8 +495,10 @@ fn solve_interval(
                 op,
                 opts,
                 -0.5 * (lo + hi),
+                Some(symbolic.clone()),
                 &silent,
-            )?)?
+            )?
+            .into_slice())?
         }
     };
     // Exactly `count` pairs were asked for: they are the interval's when all lie in it.
@@ -507,6 +528,7 @@ fn solve_interval(
 #[allow(clippy::too_many_arguments)]
 fn solve_in_place(
     op: &LaplaceBeltrami,
+    symbolic: &Arc<SymbolicCholesky<usize>>,
     bounds: &[f64],
     below: &[usize],
     k: usize,
@@ -540,6 +562,7 @@ fn solve_in_place(
         let start = offsets[j];
         let part = solve_interval(
             op,
+            symbolic,
             (bounds[j - 1], bounds[j], count(j)),
             (j == 1).then_some(band),
             Placement::InPlace(work.as_mut().subcols_mut(start, total - start)),
@@ -597,6 +620,7 @@ fn release_spare_columns(m: &mut Mat<f64>, allocated: usize) {
 /// Counts below every boundary, factorisations spread over the threads.
 fn par_counts(
     op: &LaplaceBeltrami,
+    symbolic: &SymbolicCholesky<usize>,
     boundaries: &[f64],
     threads: usize,
     options: &EigenOptions,
@@ -609,7 +633,7 @@ fn par_counts(
         ..options.clone()
     };
     run_jobs(boundaries.len(), jobs, per, progress, |j| {
-        count_below(op, boundaries[j - 1], &opts)
+        count_below(op, symbolic, boundaries[j - 1], &opts)
     })
 }
 
