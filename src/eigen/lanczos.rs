@@ -1142,7 +1142,7 @@ impl Ritz {
 }
 
 /// `v[:, :p] ← v[:, :m] · s` (s is m×p) in row chunks, so no second N×p matrix is needed.
-fn restart_in_place(mut v: MatMut<'_, f64>, s: MatRef<'_, f64>, m: usize, par: Par) {
+pub(crate) fn restart_in_place(mut v: MatMut<'_, f64>, s: MatRef<'_, f64>, m: usize, par: Par) {
     let (n, p) = (v.nrows(), s.ncols());
     let chunk = 2048;
     let mut tmp = Mat::<f64>::zeros(chunk, p);

@@ -697,25 +697,27 @@ fn run_jobs<T: Send>(
 fn joint_rayleigh_ritz(op: &LaplaceBeltrami, x: &mut Mat<f64>, lo: usize, hi: usize) -> Result<()> {
     let n = op.n();
     let m = hi - lo;
-    let block = x.as_ref().subcols(lo, m).to_owned();
-    let mut mb = Mat::<f64>::zeros(n, m);
-    super::lanczos::mass_apply(&op.mass, block.as_ref(), mb.as_mut());
-    let g = block.transpose() * &mb;
+    // One N×m product buffer (M·B, then L·B) and the transforms applied in place: five
+    // N×m matrices per boundary cost 0.37 s at k = 1000 on 163k vertices, mostly in page
+    // faults and copies.
+    let mut product = Mat::<f64>::zeros(n, m);
+    let block = x.as_mut().subcols_mut(lo, m);
+    super::lanczos::mass_apply(&op.mass, block.rb(), product.as_mut());
+    let g = block.rb().transpose() * &product;
     let (s, u) = super::lanczos::sym_eig_desc(g.as_ref());
     if s.last().is_none_or(|&v| !(v > 1e-8)) {
         return Err(Error::Numerical(
             "spectrum slicing: pairs of neighbouring slices are not independent".into(),
         ));
     }
-    // G = U S Uᵀ: B U S^{-1/2} is M-orthonormal.
+    // G = U S Uᵀ: B·T with T = U S^{-1/2} is M-orthonormal; Rayleigh–Ritz of L on it is
+    // the eigen-decomposition of Tᵀ (BᵀLB) T.
     let t = Mat::from_fn(m, m, |i, j| u[(i, j)] / s[j].sqrt());
-    let q = &block * &t;
-    let mut lq = Mat::<f64>::zeros(n, m);
-    super::stiffness_apply(op, q.as_ref(), lq.as_mut());
-    let a = q.transpose() * &lq;
+    super::stiffness_apply(op, block.rb(), product.as_mut());
+    let a = t.transpose() * (block.rb().transpose() * &product) * &t;
     let (_, w) = super::lanczos::sym_eig_desc(a.as_ref());
     let w = Mat::from_fn(m, m, |i, j| w[(i, m - 1 - j)]);
-    let ritz = &q * &w;
-    x.as_mut().subcols_mut(lo, m).copy_from(&ritz);
+    let transform = &t * &w;
+    super::lanczos::restart_in_place(block, transform.as_ref(), m, super::parallelism(0));
     Ok(())
 }

@@ -56,9 +56,10 @@ const MIN_SPLIT_GAIN: f64 = 1.3;
 
 impl ColumnFactor {
     /// Copies faer's factor (`values` of `symbolic`; `unit`: an `LDLᵀ` factor), with its
-    /// tree split into subtrees for `threads` threads where that pays (1: not split; the
-    /// split costs a sort of every column, 0.14 s on a 13 M-entry factor, so only solvers
-    /// whose blocks are too narrow for a group of 8 columns per thread ask for it).
+    /// tree split into subtrees for `threads` threads where that pays (1: not split). The
+    /// split makes a renumbered copy of the factor (for a moment both exist; 7.5 ms on PSB
+    /// 161's 0.5 M entries, 0.14 s on a 13 M-entry factor), so only solvers whose blocks are
+    /// too narrow for a group of 8 columns per thread ask for it.
     pub(crate) fn new(
         symbolic: &SymbolicCholesky<usize>,
         values: &[f64],
