@@ -22,6 +22,42 @@ use std::collections::BinaryHeap;
 use std::ops::Range;
 use std::sync::Mutex;
 
+/// A sweep `$kernel` (generic over the width `W` and fused multiply-adds) behind `$name`,
+/// which runs the variant compiled for the widest SIMD the CPU has ([`simd`]).
+macro_rules! simd_dispatched {
+    ($(#[$doc:meta])* $name:ident => $kernel:ident, $avx512:ident, $avx2:ident, top: $top:ty) => {
+        $(#[$doc])*
+        fn $name<const W: usize>(&self, own: &mut [[f64; W]], cols: Range<usize>, top: $top) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                if simd() == Simd::Avx512 {
+                    // SAFETY: the CPU has AVX-512F and FMA (checked by `simd`).
+                    unsafe { self.$avx512(own, cols, top) };
+                    return;
+                }
+                if simd() == Simd::Avx2 {
+                    // SAFETY: the CPU has AVX2 and FMA (checked by `simd`).
+                    unsafe { self.$avx2(own, cols, top) };
+                    return;
+                }
+            }
+            self.$kernel::<W, HARDWARE_FMA>(own, cols, top);
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f,fma")]
+        fn $avx512<const W: usize>(&self, own: &mut [[f64; W]], cols: Range<usize>, top: $top) {
+            self.$kernel::<W, true>(own, cols, top);
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,fma")]
+        fn $avx2<const W: usize>(&self, own: &mut [[f64; W]], cols: Range<usize>, top: $top) {
+            self.$kernel::<W, true>(own, cols, top);
+        }
+    };
+}
+
 /// A triangular factor in compressed columns (strictly lower part) with its diagonal.
 pub(crate) struct ColumnFactor {
     /// `fwd[i]`: the original row of permuted row i (the fill-reducing ordering, then the
@@ -579,96 +615,16 @@ impl ColumnFactor {
         }
     }
 
-    /// [`Self::forward`] compiled for AVX-512 or AVX2 + FMA where the CPU has them (the
-    /// crate is built for baseline x86-64, whose SSE2 does 2 of a row's 8 multiply-adds at
-    /// a time).
-    fn forward_part<const W: usize>(
-        &self,
-        own: &mut [[f64; W]],
-        cols: Range<usize>,
-        top: &mut [[f64; W]],
-    ) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if simd() == Simd::Avx512 {
-                // SAFETY: the CPU has AVX-512F and FMA (checked by `simd`).
-                unsafe { self.forward_avx512(own, cols, top) };
-                return;
-            }
-            if simd() == Simd::Avx2 {
-                // SAFETY: the CPU has AVX2 and FMA (checked by `simd`).
-                unsafe { self.forward_avx2(own, cols, top) };
-                return;
-            }
-        }
-        self.forward::<W, HARDWARE_FMA>(own, cols, top);
+    simd_dispatched! {
+        /// [`Self::forward`] compiled for AVX-512 or AVX2 + FMA where the CPU has them (the
+        /// crate is built for baseline x86-64, whose SSE2 does 2 of a row's 8 multiply-adds
+        /// at a time).
+        forward_part => forward, forward_avx512, forward_avx2, top: &mut [[f64; W]]
     }
 
-    /// [`Self::backward`], compiled as [`Self::forward_part`].
-    fn backward_part<const W: usize>(
-        &self,
-        own: &mut [[f64; W]],
-        cols: Range<usize>,
-        top: &[[f64; W]],
-    ) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if simd() == Simd::Avx512 {
-                // SAFETY: the CPU has AVX-512F and FMA (checked by `simd`).
-                unsafe { self.backward_avx512(own, cols, top) };
-                return;
-            }
-            if simd() == Simd::Avx2 {
-                // SAFETY: the CPU has AVX2 and FMA (checked by `simd`).
-                unsafe { self.backward_avx2(own, cols, top) };
-                return;
-            }
-        }
-        self.backward::<W, HARDWARE_FMA>(own, cols, top);
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,fma")]
-    fn forward_avx512<const W: usize>(
-        &self,
-        own: &mut [[f64; W]],
-        cols: Range<usize>,
-        top: &mut [[f64; W]],
-    ) {
-        self.forward::<W, true>(own, cols, top);
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn forward_avx2<const W: usize>(
-        &self,
-        own: &mut [[f64; W]],
-        cols: Range<usize>,
-        top: &mut [[f64; W]],
-    ) {
-        self.forward::<W, true>(own, cols, top);
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,fma")]
-    fn backward_avx512<const W: usize>(
-        &self,
-        own: &mut [[f64; W]],
-        cols: Range<usize>,
-        top: &[[f64; W]],
-    ) {
-        self.backward::<W, true>(own, cols, top);
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn backward_avx2<const W: usize>(
-        &self,
-        own: &mut [[f64; W]],
-        cols: Range<usize>,
-        top: &[[f64; W]],
-    ) {
-        self.backward::<W, true>(own, cols, top);
+    simd_dispatched! {
+        /// [`Self::backward`], compiled as [`Self::forward_part`].
+        backward_part => backward, backward_avx512, backward_avx2, top: &[[f64; W]]
     }
 
     /// `y ← L⁻¹y` on the columns `cols` (without `D⁻¹`), column-oriented: each solved row
