@@ -22,12 +22,13 @@ pub(crate) struct BlockOrtho<'m> {
 }
 
 /// Rows per chunk so that a chunk of the basis (`rows × j` f64) stays near 256 KiB (in L2;
-/// measured faster than 1 MiB and 4 MiB chunks), and at most 1024: the chunk's scratch
-/// (`rows × b`) then stays below glibc's mmap threshold, which this crate fixes at 128 KiB
-/// ([`super::limit_heap_retention`]), instead of being mapped and unmapped every sweep.
-fn chunk_rows(j: usize) -> usize {
+/// measured faster than 1 MiB and 4 MiB chunks), and so that the chunk's scratch
+/// (`rows × b` f64) stays under glibc's mmap threshold, which this crate fixes at 128 KiB
+/// ([`super::limit_heap_retention`]): above it the scratch was mapped, faulted in and
+/// unmapped at every sweep.
+fn chunk_rows(j: usize, b: usize) -> usize {
     let target: usize = 32_768;
-    (target / j.max(1)).clamp(64, 1024)
+    (target / j.max(1)).min(120 * 1024 / (8 * b.max(1))).max(64)
 }
 
 /// Largest projection of a normalised block on the basis, after the local pass, that one
@@ -95,7 +96,7 @@ impl<'m> BlockOrtho<'m> {
             let mut c = Mat::<f64>::zeros(j, b);
             let mut g = Mat::<f64>::zeros(b, b);
             let rows = wp.nrows();
-            let chunk = chunk_rows(j);
+            let chunk = chunk_rows(j, b);
             let mut z = Mat::<f64>::zeros(chunk, b);
             let mut i0 = 0;
             while i0 < rows {
