@@ -380,6 +380,15 @@ pub(crate) fn split_columns(m: MatMut<'_, f64>, parts: usize) -> Vec<(usize, Mat
     out
 }
 
+/// Splits the rows of `m` into `parts` contiguous pieces of near-equal height, each with the
+/// index of its first row (the column split of the transpose).
+pub(crate) fn split_rows(m: MatMut<'_, f64>, parts: usize) -> Vec<(usize, MatMut<'_, f64>)> {
+    split_columns(m.transpose_mut(), parts)
+        .into_iter()
+        .map(|(start, piece)| (start, piece.transpose_mut()))
+        .collect()
+}
+
 /// Runs `f(j, column_j)` for every column, the columns split over the available cores.
 pub(crate) fn par_columns<T: Send>(
     x: MatRef<'_, f64>,

@@ -87,11 +87,7 @@ impl<'m> BlockOrtho<'m> {
             return (c, g);
         };
         let threads = self.threads.min(n.div_ceil(4096)).max(1);
-        // Row pieces: the column split of the transpose.
-        let pieces: Vec<_> = super::split_columns(w.transpose_mut(), threads)
-            .into_iter()
-            .map(|(start, piece)| (start, piece.transpose_mut()))
-            .collect();
+        let pieces = super::split_rows(w, threads);
         let partial: Vec<(Mat<f64>, Mat<f64>)> = super::team::map(pieces, |(r0, mut wp)| {
             let mut c = Mat::<f64>::zeros(j, b);
             let mut g = Mat::<f64>::zeros(b, b);
@@ -147,10 +143,10 @@ impl<'m> BlockOrtho<'m> {
     /// small is over before a sleeping thread pool would wake.
     fn times_small(&self, w: MatMut<'_, f64>, z: MatMut<'_, f64>, t: MatRef<'_, f64>) {
         let threads = self.threads.min(w.nrows().div_ceil(4096)).max(1);
-        let pieces: Vec<_> = super::split_columns(w.transpose_mut(), threads)
+        let pieces: Vec<_> = super::split_rows(w, threads)
             .into_iter()
-            .zip(super::split_columns(z.transpose_mut(), threads))
-            .map(|((_, w), (_, z))| (w.transpose_mut(), z.transpose_mut()))
+            .zip(super::split_rows(z, threads))
+            .map(|((_, w), (_, z))| (w, z))
             .collect();
         super::team::for_each(pieces, |(mut w, mut z)| {
             matmul(z.rb_mut(), Accum::Replace, w.rb(), t, 1.0, Par::Seq);

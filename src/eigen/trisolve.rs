@@ -508,10 +508,7 @@ impl ColumnFactor {
         ordered: bool,
     ) {
         let k = x.ncols();
-        let pieces: Vec<_> = super::split_columns(x.transpose_mut(), parts.max(1))
-            .into_iter()
-            .map(|(r0, piece)| (r0, piece.transpose_mut()))
-            .collect();
+        let pieces = super::split_rows(x, parts.max(1));
         super::team::for_each(pieces, |(r0, mut piece)| {
             let rows = piece.nrows();
             let inv = &self.inv[r0..r0 + rows];
