@@ -20,6 +20,7 @@ use faer::prelude::*;
 use faer::sparse::linalg::cholesky::{SymbolicCholesky, factorize_symbolic_cholesky};
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Accum, Mat, MatMut, MatRef, Par, Side};
+use std::borrow::Cow;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -361,14 +362,16 @@ impl<'a> ShiftInvertLanczos<'a> {
     /// The coordinates of a band solve's basis: the factor's row order where the mass is
     /// lumped (a diagonal is simply reordered), which spares every solve the gather and
     /// scatter through the ordering; the mesh's otherwise.
-    fn frame(&self) -> Frame {
+    fn frame(&self) -> Frame<'a> {
         match (&self.op.mass, &self.factor) {
             (Mass::Lumped(d), Some(f)) => Frame {
-                mass: Mass::Lumped(f.ordering().iter().map(|&i| d[i as usize]).collect()),
+                mass: Cow::Owned(Mass::Lumped(
+                    f.ordering().iter().map(|&i| d[i as usize]).collect(),
+                )),
                 ordered: true,
             },
             _ => Frame {
-                mass: self.op.mass.clone(),
+                mass: Cow::Borrowed(&self.op.mass),
                 ordered: false,
             },
         }
@@ -1075,9 +1078,9 @@ impl ShiftInvertLanczos<'_> {
 }
 
 /// The coordinates a band solve's basis is kept in ([`ShiftInvertLanczos::frame`]).
-struct Frame {
-    /// The mass in those coordinates.
-    mass: Mass,
+struct Frame<'m> {
+    /// The mass in those coordinates (the operator's own in the mesh's).
+    mass: Cow<'m, Mass>,
     /// Rows in the factor's order (else the mesh's).
     ordered: bool,
 }
