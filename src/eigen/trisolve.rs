@@ -288,37 +288,33 @@ impl ColumnFactor {
         let mut top_from = Vec::with_capacity(n);
         let mut rows = Vec::with_capacity(self.rows.len());
         let mut vals = Vec::with_capacity(self.vals.len());
-        let mut entries: Vec<(u32, f64)> = Vec::new();
         col_ptr.push(0);
         for (new, &old) in old_of_new.iter().enumerate() {
             let (lo, hi) = (self.col_ptr[old as usize], self.col_ptr[old as usize + 1]);
-            entries.clear();
-            entries.extend(
+            let entries = || {
                 self.rows[lo..hi]
                     .iter()
                     .zip(&self.vals[lo..hi])
-                    .map(|(&r, &v)| (new_of_old[r as usize], v)),
-            );
-            // The renumbering keeps the order within a subtree and within the top, so a
-            // stable partition (the subtree's rows, then the top's) sorts the column.
-            let mut top_part: Vec<(u32, f64)> = Vec::new();
-            entries.retain(|&e| {
-                let own = (e.0 as usize) < top_start;
-                if !own {
-                    top_part.push(e);
-                }
-                own
-            });
-            let first_top = entries.len();
-            entries.extend_from_slice(&top_part);
-            debug_assert!(entries.is_sorted_by_key(|e| e.0));
-            rows.extend(entries.iter().map(|e| e.0));
-            vals.extend(entries.iter().map(|e| e.1));
+                    .map(|(&r, &v)| (new_of_old[r as usize], v))
+            };
+            // The renumbering keeps the order within a subtree and within the top, so the
+            // subtree's rows, then the top's, are the column sorted.
+            let own = |e: &(u32, f64)| (e.0 as usize) < top_start;
+            for (r, v) in entries().filter(own) {
+                rows.push(r);
+                vals.push(v);
+            }
+            // A column of the top sweeps all its rows (the top's) as its own.
             top_from.push(if new < top_start {
-                col_ptr[new] + first_top
-            } else {
                 rows.len()
+            } else {
+                col_ptr[new] + (hi - lo)
             });
+            for (r, v) in entries().filter(|e| !own(e)) {
+                rows.push(r);
+                vals.push(v);
+            }
+            debug_assert!(rows[col_ptr[new]..].is_sorted());
             col_ptr.push(rows.len());
         }
         let fwd: Vec<u32> = old_of_new.iter().map(|&o| self.fwd[o as usize]).collect();
