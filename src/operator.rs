@@ -116,6 +116,9 @@ pub enum Mass {
     Fem(CsrMatrix),
 }
 
+/// Columns [`LaplaceBeltrami::apply_stiffness_columns`] takes at once.
+pub const STIFFNESS_COLUMNS: usize = 8;
+
 impl Mass {
     /// `y = M x` for one vector.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
@@ -320,6 +323,36 @@ impl LaplaceBeltrami {
         }
     }
 
+    /// [`Self::apply_stiffness`] on up to [`STIFFNESS_COLUMNS`] columns at once, each column
+    /// rounded exactly as alone: one pass over L's entries serves them all, and those
+    /// entries (12 bytes each against 8 per vector entry) are most of what a product with
+    /// one column reads.
+    pub fn apply_stiffness_columns(&self, x: &[&[f64]], y: &mut [&mut [f64]]) {
+        let w = x.len();
+        assert!(w <= STIFFNESS_COLUMNS && y.len() == w, "{w} columns");
+        let l = &self.stiffness;
+        for i in 0..l.n {
+            let mut xi = [0.0; STIFFNESS_COLUMNS];
+            for c in 0..w {
+                xi[c] = x[c][i];
+            }
+            let mut s = [0.0; STIFFNESS_COLUMNS];
+            for p in l.row_ptr[i]..l.row_ptr[i + 1] {
+                let j = l.cols[p] as usize;
+                if j != i {
+                    let v = l.vals[p];
+                    for c in 0..w {
+                        s[c] -= v * (xi[c] - x[c][j]);
+                    }
+                }
+            }
+            let excess = self.diagonal_excess.get(i);
+            for c in 0..w {
+                y[c][i] = s[c] + excess.map_or(0.0, |d| d * xi[c]);
+            }
+        }
+    }
+
     /// An operator from given matrices: `L` symmetric positive semi-definite, `M` symmetric
     /// positive definite (diagonal → lumped, else a general sparse mass), both n×n CSR,
     /// duplicates summed. Checked: square and matching shapes, finite entries, symmetry to
@@ -391,5 +424,51 @@ impl LaplaceBeltrami {
     /// that the lowest eigenvalues stay well separated after inversion.
     pub fn natural_shift(&self) -> f64 {
         4.0 * std::f64::consts::PI / self.area
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The product on several columns at once rounds each column as the one-column
+    /// product does, bit for bit, with and without a diagonal excess.
+    #[test]
+    fn stiffness_on_column_groups_equals_one_column_at_a_time() {
+        let mesh_op = LaplaceBeltrami::new(&crate::mesh::icosphere(2), MassKind::Lumped).unwrap();
+        let n = mesh_op.n();
+        // The same L plus 0.5 on its diagonal, given as matrices: a diagonal excess.
+        let l = &mesh_op.stiffness;
+        let mut triplets = Vec::new();
+        for i in 0..n {
+            for p in l.row_ptr[i]..l.row_ptr[i + 1] {
+                let extra = if l.cols[p] as usize == i { 0.5 } else { 0.0 };
+                triplets.push((i as u32, l.cols[p], l.vals[p] + extra));
+            }
+        }
+        let mass = CsrMatrix::from_triplets(n, (0..n as u32).map(|i| (i, i, 1.0)).collect());
+        let given =
+            LaplaceBeltrami::from_matrices(CsrMatrix::from_triplets(n, triplets), mass).unwrap();
+        assert!(!given.diagonal_excess.is_empty());
+        let columns: Vec<Vec<f64>> = (0..STIFFNESS_COLUMNS)
+            .map(|c| {
+                (0..n)
+                    .map(|i| ((i * 7 + c * 13) % 11) as f64 - 5.0)
+                    .collect()
+            })
+            .collect();
+        for op in [&mesh_op, &given] {
+            for w in 1..=STIFFNESS_COLUMNS {
+                let x: Vec<&[f64]> = columns[..w].iter().map(|c| c.as_slice()).collect();
+                let mut out = vec![vec![0.0; n]; w];
+                let mut y: Vec<&mut [f64]> = out.iter_mut().map(|c| c.as_mut_slice()).collect();
+                op.apply_stiffness_columns(&x, &mut y);
+                for c in 0..w {
+                    let mut alone = vec![0.0; n];
+                    op.apply_stiffness(x[c], &mut alone);
+                    assert_eq!(out[c], alone, "column {c} of {w}");
+                }
+            }
+        }
     }
 }

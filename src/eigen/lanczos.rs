@@ -504,7 +504,15 @@ impl<'a> ShiftInvertLanczos<'a> {
         let w = Mat::from_fn(k, k, |i, j| w[(i, k - 1 - j)]);
         restart_in_place(x.rb_mut(), w.as_ref(), k, self.par());
         y.copy_from(x.rb());
-        super::rayleigh_quotients_and_residuals(op, y.rb())
+        super::rayleigh_quotients_and_residuals_above(op, y.rb(), self.lambda1())
+    }
+
+    /// λ₁ for the relative residuals (`None`: the band's own second value). An interior
+    /// slice (shifted into the spectrum) holds eigenvalues above the first positive slice
+    /// boundary, all at least the mesh's λ₁: scaled by λ itself, its residuals are those
+    /// of the whole sliced result, which can then reuse them.
+    fn lambda1(&self) -> Option<f64> {
+        (self.slice && self.sigma < 0.0).then_some(0.0)
     }
 
     /// The Krylov block size: the option's, at most [`FILTER_BLOCK`] in a filtered solve with
@@ -1030,7 +1038,7 @@ impl ShiftInvertLanczos<'_> {
                 self.to_mesh_order(&frame, v.as_mut().subcols_mut(0, k));
                 let y = v.as_ref().subcols(0, k);
                 let (mut values, mut residuals) =
-                    super::rayleigh_quotients_and_residuals(self.op, y);
+                    super::rayleigh_quotients_and_residuals_above(self.op, y, self.lambda1());
                 let mut worst = residuals.iter().cloned().fold(0.0, f64::max);
                 if worst > self.options.tolerance {
                     // Rounding in the factor (about ε·cond(L + σM)) can leave residuals above
@@ -1230,16 +1238,7 @@ pub(crate) fn permute_columns(mut y: MatMut<'_, f64>, order: &[usize]) {
 
 /// `λ_j = φ_jᵀLφ_j / φ_jᵀMφ_j` in f64 (L in edge-difference form).
 pub(crate) fn rayleigh_quotients(op: &LaplaceBeltrami, y: MatRef<'_, f64>) -> Vec<f64> {
-    let n = op.n();
-    super::par_columns(y, |_, x| {
-        let mut lx = vec![0.0; n];
-        let mut mx = vec![0.0; n];
-        op.apply_stiffness(x, &mut lx);
-        op.mass.apply(x, &mut mx);
-        let num: f64 = x.iter().zip(&lx).map(|(a, b)| a * b).sum();
-        let den: f64 = x.iter().zip(&mx).map(|(a, b)| a * b).sum();
-        num / den
-    })
+    super::residual_parts(op, y).iter().map(|p| p[0]).collect()
 }
 
 #[cfg(test)]
