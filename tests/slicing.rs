@@ -75,6 +75,13 @@ fn assert_sound(op: &LaplaceBeltrami, pairs: &Eigenpairs) {
     let fresh = eigen::relative_residuals(op, &pairs.values, pairs.vectors.as_ref());
     let worst = fresh.iter().cloned().fold(0.0, f64::max);
     assert!(worst <= 1e-8, "max relative residual {worst:e}");
+    // The reported residuals (most kept from the slices' own checks) are the pairs' own.
+    for (j, (r, f)) in pairs.residuals.iter().zip(&fresh).enumerate() {
+        assert!(
+            (r - f).abs() <= 1e-6 * f,
+            "pair {j}: reported {r:e}, fresh {f:e}"
+        );
+    }
     let defect = orthonormality_defect(op, pairs);
     assert!(defect <= 1e-10, "ΦᵀMΦ − I = {defect:e}");
 }

@@ -132,6 +132,8 @@ fn count_below(
 /// were written into the result).
 struct Solved {
     values: Vec<f64>,
+    /// The relative residuals of its pairs, as the whole result's are scaled.
+    residuals: Vec<f64>,
     /// Its pairs matched its count and are in the result.
     placed: bool,
     stats: super::SolveStats,
@@ -162,12 +164,23 @@ pub(crate) fn solve(
         options.threads
     };
     // 1. Boundaries: Weyl's law, count(λ) ≈ Aλ/4π on a closed surface (or the given ones),
-    //    every `s` pairs up to k and a guard; exact counts from the inertia at each.
+    //    every `s` pairs below k, and the last where k and a quarter of a guard are: the
+    //    last slice need only reach k, and its boundary is counted with the others, in
+    //    parallel, instead of being moved down after them (at k = 1000 on 163k vertices
+    //    that saved two of twelve factorisations). Exact counts from the inertia at each.
     let g = guard(s);
     let mut boundaries: Vec<f64> = if options.slice_boundaries.is_empty() {
         let per_pair = 4.0 * std::f64::consts::PI / op.area;
-        let slices = (k + g).div_ceil(s).max(2);
-        (1..=slices).map(|j| per_pair * (j * s) as f64).collect()
+        let top = k + g / 4;
+        let mut pairs: Vec<usize> = (1..)
+            .map(|j| j * s)
+            .take_while(|&c| c + s / 2 <= top)
+            .collect();
+        if pairs.is_empty() {
+            pairs.push(top / 2);
+        }
+        pairs.push(top);
+        pairs.into_iter().map(|c| per_pair * c as f64).collect()
     } else {
         let mut b: Vec<f64> = options
             .slice_boundaries
@@ -194,8 +207,8 @@ pub(crate) fn solve(
     };
     boundaries.truncate(last + 1);
     counts.truncate(last + 1);
-    // The last slice need only reach k: move its upper boundary down by Weyl's law to about
-    // k plus a few, when that saves more than a few pairs.
+    // The last slice need only reach k: where Weyl's law placed its upper boundary well
+    // above that, move it down by the counts to about k plus a few.
     if last > 0 && counts[last] > k + g / 2 {
         let (b0, c0, b1, c1) = (
             boundaries[last - 1],
@@ -377,15 +390,46 @@ pub(crate) fn solve(
     let slices = bounds.len() - 1;
 
     // 4. Pairs near each boundary come from two Krylov bases: a joint Rayleigh–Ritz makes
-    //    them M-orthonormal to rounding.
+    //    them M-orthonormal to rounding. Only those pairs are checked again: every other
+    //    one is as its slice checked it in f64 (interior slices scale their residuals by λ,
+    //    as the whole result does there), and checking all k again cost 2 s at k = 1000 on
+    //    163k vertices.
+    let mut values = Vec::with_capacity(k);
+    let mut residuals = Vec::with_capacity(k);
+    for (j, part) in solved.iter().enumerate() {
+        let width = below[j + 1].min(k) - below[j].min(k);
+        values.extend_from_slice(&part.values[..width]);
+        residuals.extend_from_slice(&part.residuals[..width]);
+    }
+    let mut changed = vec![false; k];
+    let mut scratch = Mat::<f64>::zeros(0, 0);
     for &b in &below[1..slices] {
         if b == 0 || b >= k {
             continue;
         }
         let w = g.min(b).min(k - b);
-        joint_rayleigh_ritz(op, &mut vectors, b - w, b + w)?;
+        joint_rayleigh_ritz(op, &mut vectors, b - w, b + w, &mut scratch)?;
+        changed[b - w..b + w].fill(true);
     }
-    let (values, residuals) = super::rayleigh_quotients_and_residuals(op, vectors.as_ref());
+    let mut fresh: Vec<(usize, [f64; 3])> = Vec::new();
+    let mut j = 0;
+    while j < k {
+        if !changed[j] {
+            j += 1;
+            continue;
+        }
+        let end = (j..k).find(|&i| !changed[i]).unwrap_or(k);
+        let parts = super::residual_parts(op, vectors.as_ref().subcols(j, end - j));
+        for (i, p) in parts.into_iter().enumerate() {
+            values[j + i] = p[0];
+            fresh.push((j + i, p));
+        }
+        j = end;
+    }
+    let lambda1 = super::second_value(&values);
+    for (i, p) in fresh {
+        residuals[i] = super::scaled_residual(p, lambda1);
+    }
     let worst = residuals.iter().cloned().fold(0.0, f64::max);
     if worst > options.tolerance {
         return Ok(None);
@@ -471,12 +515,12 @@ fn solve_interval(
     let mut run = |solver: &mut ShiftInvertLanczos<'_>| match &mut placement {
         Placement::InPlace(work) => solver
             .solve_band_into(count, sized, &silent, work.rb_mut())
-            .map(|(values, _, stats)| (values, None, stats)),
+            .map(|(values, residuals, stats)| (values, residuals, None, stats)),
         Placement::Copy(_) => solver
             .solve_band_sized(count, sized, &silent)
-            .map(|p| (p.values, Some(p.vectors), p.stats)),
+            .map(|p| (p.values, p.residuals, Some(p.vectors), p.stats)),
     };
-    let (values, vectors, stats) = match first {
+    let (values, residuals, vectors, stats) = match first {
         Some(band) => {
             let mut band = band.lock().unwrap();
             let r = band.tuned(threads, SLICE_TOLERANCE_FACTOR, &mut run);
@@ -512,6 +556,7 @@ fn solve_interval(
     }
     Ok(Solved {
         values,
+        residuals,
         placed,
         stats,
         seconds: t.elapsed().as_secs_f64(),
@@ -693,18 +738,31 @@ fn run_jobs<T: Send>(
 }
 
 /// Columns `lo..hi` of `x` (pairs from two neighbouring slices) M-orthonormalised together
-/// and replaced by the Ritz vectors of L on their span.
-fn joint_rayleigh_ritz(op: &LaplaceBeltrami, x: &mut Mat<f64>, lo: usize, hi: usize) -> Result<()> {
+/// and replaced by the Ritz vectors of L on their span; `scratch` (N × 2m at least, kept
+/// between boundaries) holds `[M·B, L·B]`, so one product with B gives both projections.
+fn joint_rayleigh_ritz(
+    op: &LaplaceBeltrami,
+    x: &mut Mat<f64>,
+    lo: usize,
+    hi: usize,
+    scratch: &mut Mat<f64>,
+) -> Result<()> {
     let n = op.n();
     let m = hi - lo;
-    // One N×m product buffer (M·B, then L·B) and the transforms applied in place: five
-    // N×m matrices per boundary cost 0.37 s at k = 1000 on 163k vertices, mostly in page
-    // faults and copies.
-    let mut product = Mat::<f64>::zeros(n, m);
+    if scratch.ncols() < 2 * m {
+        *scratch = Mat::<f64>::zeros(n, 2 * m);
+    }
+    let mut products = scratch.as_mut().subcols_mut(0, 2 * m);
     let block = x.as_mut().subcols_mut(lo, m);
-    super::lanczos::mass_apply(&op.mass, block.rb(), product.as_mut());
-    let g = block.rb().transpose() * &product;
-    let (s, u) = super::lanczos::sym_eig_desc(g.as_ref());
+    {
+        let (mass_part, stiffness_part) = products.rb_mut().split_at_col_mut(m);
+        super::lanczos::mass_apply(&op.mass, block.rb(), mass_part);
+        super::stiffness_apply(op, block.rb(), stiffness_part);
+    }
+    // [BᵀMB, BᵀLB] in one pass over B.
+    let both = block.rb().transpose() * products.rb();
+    let g = both.as_ref().subcols(0, m);
+    let (s, u) = super::lanczos::sym_eig_desc(g);
     if s.last().is_none_or(|&v| !(v > 1e-8)) {
         return Err(Error::Numerical(
             "spectrum slicing: pairs of neighbouring slices are not independent".into(),
@@ -713,8 +771,7 @@ fn joint_rayleigh_ritz(op: &LaplaceBeltrami, x: &mut Mat<f64>, lo: usize, hi: us
     // G = U S Uᵀ: B·T with T = U S^{-1/2} is M-orthonormal; Rayleigh–Ritz of L on it is
     // the eigen-decomposition of Tᵀ (BᵀLB) T.
     let t = Mat::from_fn(m, m, |i, j| u[(i, j)] / s[j].sqrt());
-    super::stiffness_apply(op, block.rb(), product.as_mut());
-    let a = t.transpose() * (block.rb().transpose() * &product) * &t;
+    let a = t.transpose() * both.as_ref().subcols(m, m) * &t;
     let (_, w) = super::lanczos::sym_eig_desc(a.as_ref());
     let w = Mat::from_fn(m, m, |i, j| w[(i, m - 1 - j)]);
     let transform = &t * &w;
