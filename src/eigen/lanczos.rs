@@ -126,6 +126,21 @@ impl ShiftedFactor {
         Self::numeric(Self::assemble(op, sigma)?, symbolic, sigma, par, split_for)
     }
 
+    /// The number of eigenvalues of `L φ = λ M φ` below −σ (σ < 0): the negative pivots of
+    /// `L + σM = LDLᵀ` (Sylvester's law of inertia; M is positive definite), read from the
+    /// factor without the solves' copy of it (a sliced solve counts at every boundary).
+    pub(crate) fn count_below_shift(
+        op: &LaplaceBeltrami,
+        symbolic: &SymbolicCholesky<usize>,
+        sigma: f64,
+        par: Par,
+    ) -> Result<usize> {
+        let values = Self::factor_values(Self::assemble(op, sigma)?, symbolic, sigma, par)?;
+        let pivots = super::trisolve::factor_diagonal(symbolic, &values);
+        check_pivots(&pivots, sigma)?;
+        Ok(pivots.iter().filter(|&&d| d < 0.0).count())
+    }
+
     /// The numeric factorisation of the assembled `k = L + σM`.
     fn numeric(
         k: SparseColMat<usize, f64>,
@@ -134,6 +149,24 @@ impl ShiftedFactor {
         par: Par,
         split_for: usize,
     ) -> Result<Self> {
+        let values = Self::factor_values(k, symbolic, sigma, par)?;
+        let indefinite = sigma < 0.0;
+        let column = ColumnFactor::new(symbolic, &values, indefinite, split_for);
+        drop(values);
+        let f = ShiftedFactor { column, indefinite };
+        if indefinite {
+            check_pivots(f.pivots(), sigma)?;
+        }
+        Ok(f)
+    }
+
+    /// The factor's values in faer's layout: `LDLᵀ` for σ < 0, else Cholesky.
+    fn factor_values(
+        k: SparseColMat<usize, f64>,
+        symbolic: &SymbolicCholesky<usize>,
+        sigma: f64,
+        par: Par,
+    ) -> Result<Vec<f64>> {
         let numerical = |e: String| {
             Error::Numerical(format!(
                 "the Cholesky factorisation of L + σM failed ({e}); the mesh may have degenerate or inverted triangles"
@@ -178,15 +211,7 @@ impl ShiftedFactor {
                 .map_err(|e| format!("{e:?}"))
         };
         factorised.map_err(numerical)?;
-        let column = ColumnFactor::new(symbolic, &values, indefinite, split_for);
-        drop(values);
-        let f = ShiftedFactor { column, indefinite };
-        if indefinite && f.pivots().iter().any(|d| !d.is_finite() || *d == 0.0) {
-            return Err(Error::Numerical(format!(
-                "LDLᵀ of L + σM at σ = {sigma:e} has a zero pivot (σ is an eigenvalue)"
-            )));
-        }
-        Ok(f)
+        Ok(values)
     }
 
     /// Non-zeros of the factor.
@@ -201,12 +226,6 @@ impl ShiftedFactor {
         } else {
             &[]
         }
-    }
-
-    /// Eigenvalues of `L φ = λ M φ` below −σ: the negative pivots of `L + σM = LDLᵀ`
-    /// (Sylvester's law of inertia; M is positive definite). For a Cholesky factor, 0.
-    pub(crate) fn count_below(&self) -> usize {
-        self.pivots().iter().filter(|&&d| d < 0.0).count()
     }
 
     /// Subtrees of the factor's elimination tree swept concurrently (1: not split).
@@ -234,6 +253,16 @@ impl ShiftedFactor {
     fn ordering(&self) -> &[u32] {
         self.column.ordering()
     }
+}
+
+/// An `LDLᵀ` whose pivots are all finite and non-zero (a zero pivot: σ is an eigenvalue).
+fn check_pivots(pivots: &[f64], sigma: f64) -> Result<()> {
+    if pivots.iter().any(|d| !d.is_finite() || *d == 0.0) {
+        return Err(Error::Numerical(format!(
+            "LDLᵀ of L + σM at σ = {sigma:e} has a zero pivot (σ is an eigenvalue)"
+        )));
+    }
+    Ok(())
 }
 
 impl<'a> ShiftInvertLanczos<'a> {
@@ -1249,6 +1278,29 @@ mod tests {
     /// The 10,242-vertex icosphere's operator (lumped mass).
     fn sphere_10k() -> LaplaceBeltrami {
         LaplaceBeltrami::new(&crate::mesh::icosphere(5), MassKind::Lumped).unwrap()
+    }
+
+    /// Inertia counts on the sphere, whose eigenvalues cluster at l(l+1) with multiplicity
+    /// 2l+1: between clusters l and l+1, at β = (l+1)², lie (l+1)² eigenvalues; for the
+    /// supernodal factor of 10k vertices and the simplicial one of 162.
+    #[test]
+    fn negative_pivots_count_the_eigenvalues_below_the_shift() {
+        for (level, top) in [(5, 12), (2, 4)] {
+            let op =
+                LaplaceBeltrami::new(&crate::mesh::icosphere(level), MassKind::Lumped).unwrap();
+            let symbolic = ShiftedFactor::analyse(&op).unwrap();
+            let supernodal = matches!(
+                symbolic.raw(),
+                faer::sparse::linalg::cholesky::SymbolicCholeskyRaw::Supernodal(_)
+            );
+            assert_eq!(supernodal, level == 5, "level {level}");
+            for l in 0..top {
+                let beta = ((l + 1) * (l + 1)) as f64;
+                let count =
+                    ShiftedFactor::count_below_shift(&op, &symbolic, -beta, Par::Seq).unwrap();
+                assert_eq!(count, (l + 1) * (l + 1), "level {level}, β = {beta}");
+            }
+        }
     }
 
     fn default_solver(op: &LaplaceBeltrami) -> ShiftInvertLanczos<'_> {

@@ -118,8 +118,8 @@ fn count_below(
     let mut b = beta;
     for _ in 0..4 {
         let par = super::parallelism(options.threads);
-        match ShiftedFactor::with_symbolic(op, symbolic, -b, par, 1) {
-            Ok(f) => return Ok(f.count_below()),
+        match ShiftedFactor::count_below_shift(op, symbolic, -b, par) {
+            Ok(count) => return Ok(count),
             Err(_) => b *= 1.0 + 1e-9,
         }
     }

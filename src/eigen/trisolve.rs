@@ -90,6 +90,30 @@ const NONE: u32 = u32::MAX;
 /// single-thread one (by the entries each thread sweeps).
 const MIN_SPLIT_GAIN: f64 = 1.3;
 
+/// The diagonal of a factor in faer's layout (the pivots D of an `LDLᵀ`), in the factor's
+/// column order, without the rest of [`ColumnFactor::new`]'s copy.
+pub(crate) fn factor_diagonal(symbolic: &SymbolicCholesky<usize>, values: &[f64]) -> Vec<f64> {
+    match symbolic.raw() {
+        SymbolicCholeskyRaw::Simplicial(s) => {
+            let cp = s.col_ptr();
+            (0..symbolic.nrows()).map(|j| values[cp[j]]).collect()
+        }
+        SymbolicCholeskyRaw::Supernodal(s) => {
+            let (begin, end, val_ptr) =
+                (s.supernode_begin(), s.supernode_end(), s.col_ptr_for_val());
+            let mut diag = Vec::with_capacity(symbolic.nrows());
+            for q in 0..s.n_supernodes() {
+                let cols = end[q] - begin[q];
+                let height = cols + s.supernode(q).pattern().len();
+                for j in 0..cols {
+                    diag.push(values[val_ptr[q] + j * height + j]);
+                }
+            }
+            diag
+        }
+    }
+}
+
 impl ColumnFactor {
     /// Copies faer's factor (`values` of `symbolic`; `unit`: an `LDLᵀ` factor), with its
     /// tree split into subtrees for `threads` threads where that pays (1: not split). The
@@ -129,9 +153,12 @@ impl ColumnFactor {
             }
             SymbolicCholeskyRaw::Supernodal(s) => {
                 // A supernode is a dense column-major block: its own columns' rows first
-                // (lower triangle valid), then the rows of its pattern.
+                // (lower triangle valid), then the rows of its pattern. The blocks hold at
+                // least the factor's entries (growing 150 MB by doubling copied them).
                 let (begin, end, val_ptr) =
                     (s.supernode_begin(), s.supernode_end(), s.col_ptr_for_val());
+                rows.reserve(values.len().saturating_sub(n));
+                vals.reserve(values.len().saturating_sub(n));
                 for q in 0..s.n_supernodes() {
                     let cols = end[q] - begin[q];
                     let pattern = s.supernode(q).pattern();
