@@ -1229,8 +1229,21 @@ pub(crate) fn sort_pairs_in_place(
 }
 
 /// `y[:, d] ← y[:, order[d]]` for every d (`order` a permutation of the first columns), in
-/// place, cycle by cycle with one spare column.
-pub(crate) fn permute_columns(mut y: MatMut<'_, f64>, order: &[usize]) {
+/// place: row pieces on the team, each cycle by cycle with one spare column piece (a sliced
+/// k = 1000 on 163k vertices moves 1.3 GB).
+pub(crate) fn permute_columns(y: MatMut<'_, f64>, order: &[usize]) {
+    if order.iter().enumerate().all(|(d, &s)| d == s) {
+        return;
+    }
+    let threads = super::available_cores()
+        .min(y.nrows().div_ceil(4096))
+        .max(1);
+    super::team::for_each(super::split_rows(y, threads), |(_, piece)| {
+        permute_columns_seq(piece, order)
+    });
+}
+
+fn permute_columns_seq(mut y: MatMut<'_, f64>, order: &[usize]) {
     let n = y.nrows();
     let mut placed = vec![false; order.len()];
     let mut spare = vec![0.0; n];
@@ -1239,7 +1252,6 @@ pub(crate) fn permute_columns(mut y: MatMut<'_, f64>, order: &[usize]) {
             *o = y[(i, j)];
         }
     };
-    let mut moving = vec![0.0; n];
     for first in 0..order.len() {
         if placed[first] || order[first] == first {
             placed[first] = true;
@@ -1256,10 +1268,14 @@ pub(crate) fn permute_columns(mut y: MatMut<'_, f64>, order: &[usize]) {
                     .copy_from(faer::ColRef::from_slice(&spare));
                 break;
             }
-            column(&y, src, &mut moving);
-            y.rb_mut()
-                .col_mut(dst)
-                .copy_from(faer::ColRef::from_slice(&moving));
+            // Column src straight into column dst (two disjoint column ranges).
+            if dst < src {
+                let (left, right) = y.rb_mut().split_at_col_mut(src);
+                left.col_mut(dst).copy_from(right.col(0));
+            } else {
+                let (left, right) = y.rb_mut().split_at_col_mut(dst);
+                right.col_mut(0).copy_from(left.col(src));
+            }
             dst = src;
         }
     }
@@ -1300,6 +1316,26 @@ mod tests {
                     ShiftedFactor::count_below_shift(&op, &symbolic, -beta, Par::Seq).unwrap();
                 assert_eq!(count, (l + 1) * (l + 1), "level {level}, β = {beta}");
             }
+        }
+    }
+
+    /// Columns permuted in place (row pieces on the team, cycles of every length, fixed
+    /// points) end where a copy puts them.
+    #[test]
+    fn permuted_columns_equal_a_permuted_copy() {
+        let (n, k) = (9000, 40);
+        let y = Mat::<f64>::from_fn(n, k, |i, j| (i * k + j) as f64);
+        let mut rng = SplitMix64(3);
+        let mut order: Vec<usize> = (0..k).collect();
+        for i in (1..k).rev() {
+            let j = (rng.next_f64().abs() * 1e6) as usize % (i + 1);
+            order.swap(i, j);
+        }
+        order[..5].sort();
+        let mut z = y.clone();
+        permute_columns(z.as_mut(), &order);
+        for (d, &src) in order.iter().enumerate() {
+            assert_eq!(z.col(d), y.col(src), "column {d}");
         }
     }
 
