@@ -488,15 +488,11 @@ enum Placement<'w, 'a> {
 }
 
 /// Krylov basis of a slice owning `count` pairs: sized for a guard more, which speeds their
-/// convergence without waiting for the guard's. The lowest slice has one end inside the
-/// spectrum, not two: it is an ordinary band solve of its `count` pairs and is sized as
-/// one (k = 1000 on the 163k sphere: a basis of 304 columns, not 384, for its 100 pairs).
-fn sized_for(count: usize, lowest: bool) -> usize {
-    if lowest {
-        count
-    } else {
-        count + guard(count.max(8))
-    }
+/// convergence without waiting for the guard's. The lowest slice too: sized as a band of its
+/// pairs alone (no guard, 304 columns instead of 384 for the 100 pairs of the 163k sphere),
+/// it missed its f64 check at the slices' tenth of the tolerance and paid a refining step.
+fn sized_for(count: usize) -> usize {
+    count + guard(count.max(8))
 }
 
 /// Solves the interval `(lo, hi]` holding `count` eigenvalues (with `first`, the band solver
@@ -516,7 +512,7 @@ fn solve_interval(
     let t = Instant::now();
     let silent = progress.silent();
     // The `count` pairs nearest the midpoint are exactly the interval's.
-    let sized = sized_for(count, lo == f64::NEG_INFINITY);
+    let sized = sized_for(count);
     let mut placement = placement;
     let mut run = |solver: &mut ShiftInvertLanczos<'_>| match &mut placement {
         Placement::InPlace(work) => solver
@@ -593,11 +589,7 @@ fn solve_in_place(
     let count = |j: usize| below[j] - below[j - 1];
     let width = |j: usize| below[j].min(k) - below[j - 1].min(k);
     let columns = |j: usize| {
-        ShiftInvertLanczos::workspace_columns(
-            count(j),
-            sized_for(count(j), j == 1),
-            options.block_size,
-        )
+        ShiftInvertLanczos::workspace_columns(count(j), sized_for(count(j)), options.block_size)
     };
     let mut order: Vec<usize> = (2..=slices).collect();
     order.sort_by_key(|&j| std::cmp::Reverse(columns(j)));
