@@ -248,3 +248,35 @@ fn a_solver_used_again_after_a_sliced_solve_gives_the_same_pairs() {
     }
     assert!(again.residuals.iter().all(|&r| r <= 1e-8));
 }
+
+#[test]
+fn a_torus_slices_as_it_solves_in_one_band_with_either_mass() {
+    // A spectrum of pairs (the torus' rotational symmetry) rather than clusters, in narrow
+    // slices, both ways of running them. The consistent (FEM) mass couples rows: the
+    // slices' bases stay in the mesh's order, and the joint Rayleigh–Ritz and the residual
+    // checks apply the sparse mass. Each slice's smooth start block is nearly dependent
+    // (C² of a random block leans towards the eigenvalues next to its shift): normalised
+    // once, it left every pair of its slice M-orthogonal only to ~3e-10 here (1e-8 on a
+    // 14k-vertex PSB model at k = 600).
+    for mass in [MassKind::Lumped, MassKind::Fem] {
+        let op = LaplaceBeltrami::new(&mesh::torus(1.0, 0.35, 96, 40), mass).unwrap();
+        let k = 200;
+        let reference = solve(&op, k, single());
+        for threads in [1, 2] {
+            let options = EigenOptions {
+                threads,
+                slice_pairs: 40,
+                ..sliced(Vec::new())
+            };
+            let pairs = solve(&op, k, options);
+            assert!(
+                pairs.stats.slices.len() >= 4,
+                "{} slices",
+                pairs.stats.slices.len()
+            );
+            assert_counts_consistent(&pairs, k);
+            assert_sound(&op, &pairs);
+            assert_same_values(&pairs, &reference);
+        }
+    }
+}

@@ -36,6 +36,10 @@ fn chunk_rows(j: usize, b: usize) -> usize {
 /// square, far from the cancellation that makes classical Gram–Schmidt need a second pass.
 const ROUNDING_ONLY: f64 = 1e-6;
 
+/// Condition number of a block's Gram matrix up to which one SVQB leaves it orthonormal to
+/// about 1e-13 (the error is about ε·cond).
+const WELL_CONDITIONED: f64 = 1e3;
+
 /// Loss of orthogonality (largest projection of a normalised block column on a basis
 /// column) at which a block counts as orthogonal to the basis and Gram–Schmidt stops.
 const ORTHOGONAL: f64 = 1e-13;
@@ -155,8 +159,9 @@ impl<'m> BlockOrtho<'m> {
     }
 
     /// SVQB from the Gram matrix `g = wᵀMw`: returns `t` (normalise with `w ← w·t`), `r` with
-    /// `w_before = w_after·r`, and the numerically dependent directions (rows of `r` zeroed).
-    fn svqb(g: &Mat<f64>) -> (Mat<f64>, Mat<f64>, Vec<usize>) {
+    /// `w_before = w_after·r`, the numerically dependent directions (rows of `r` zeroed), and
+    /// the condition number of the (scaled) Gram matrix over the directions kept.
+    fn svqb(g: &Mat<f64>) -> (Mat<f64>, Mat<f64>, Vec<usize>, f64) {
         let b = g.nrows();
         let dinv: Vec<f64> = (0..b)
             .map(|i| {
@@ -172,6 +177,8 @@ impl<'m> BlockOrtho<'m> {
         let smax = s.first().copied().unwrap_or(0.0).max(f64::MIN_POSITIVE);
         let tau = 1e-14 * smax;
         let bad: Vec<usize> = (0..b).filter(|&i| s[i] < tau).collect();
+        let smallest_kept = s.iter().copied().filter(|&v| v >= tau).fold(smax, f64::min);
+        let condition = smax / smallest_kept.max(f64::MIN_POSITIVE);
         let t = Mat::from_fn(b, b, |i, j| dinv[i] * u[(i, j)] / s[j].max(tau).sqrt());
         let r = Mat::from_fn(b, b, |i, j| {
             if s[i] < tau || dinv[j] == 0.0 {
@@ -180,7 +187,7 @@ impl<'m> BlockOrtho<'m> {
                 s[i].sqrt() * u[(j, i)] / dinv[j]
             }
         });
-        (t, r, bad)
+        (t, r, bad, condition)
     }
 
     /// Orthonormalises a freshly computed block against `v` and within itself, replacing
@@ -230,9 +237,28 @@ impl<'m> BlockOrtho<'m> {
             let vf = v.subcols(from, j - from);
             let confirm = !rounding_only;
             let (c_raw, g) = self.sweep(vf, w.rb_mut(), Some(sub.as_ref()), confirm);
-            let (t, rp, bad) = Self::svqb(&g);
+            let (t, rp, bad, mut condition) = Self::svqb(&g);
             self.times_small(w.rb_mut(), z.rb_mut(), t.as_ref());
             r = &rp * &r;
+            // One SVQB leaves the block orthonormal only to about ε·cond(wᵀMw): a block that
+            // was nearly dependent (a slice's smooth start, C² of a random block, whose
+            // columns lean towards the few eigenvalues next to the shift; a converging
+            // iteration's next block) is normalised again, from its own Gram matrix, before
+            // anything else is built on it. Once, a slice on a 14k-vertex mesh carried a
+            // loss of 1e-8 from its start block into all its pairs.
+            for _ in 0..3 {
+                if condition <= WELL_CONDITIONED || !bad.is_empty() {
+                    break;
+                }
+                let (_, g) = self.sweep(v.subcols(0, 0), w.rb_mut(), None, false);
+                let (t, rp, again, c) = Self::svqb(&g);
+                self.times_small(w.rb_mut(), z.rb_mut(), t.as_ref());
+                r = &rp * &r;
+                condition = c;
+                if !again.is_empty() {
+                    break;
+                }
+            }
             // Krylov breakdown: fresh random directions, which carry no coupling (their rows
             // of r are zero); their projections are computed by the next full sweep.
             for &col in &bad {
@@ -305,6 +331,28 @@ mod tests {
         let c = v.transpose() * &mw;
         let g = w.transpose() * &mw - Mat::<f64>::identity(w.ncols(), w.ncols());
         (largest(c.as_ref()), largest(g.as_ref()))
+    }
+
+    /// A nearly dependent block (columns leaning towards a few directions, Gram condition
+    /// ~1e12, as a slice's smooth start is) comes out orthonormal within itself to 1e-13,
+    /// alone and against a basis.
+    #[test]
+    fn a_nearly_dependent_block_comes_out_orthonormal() {
+        let mut rng = SplitMix64(11);
+        let (n, j, b) = (3000, 48, 16);
+        let (mass, v) = basis(n, j, &mut rng);
+        let ortho = BlockOrtho::new(&mass, 1);
+        let common = Mat::<f64>::from_fn(n, 2, |_, _| rng.next_f64());
+        for against in [0, j] {
+            let mut w = Mat::<f64>::from_fn(n, b, |i, c| {
+                common[(i, c % 2)] + 1e-6 * (c as f64 + 1.0) * rng.next_f64()
+            });
+            let mut z = Mat::<f64>::zeros(n, b);
+            ortho.extend(v.subcols(0, against), w.as_mut(), z.as_mut(), &mut rng, 0);
+            let (overlap, gram) = defects(&mass, v.subcols(0, against), w.as_ref());
+            assert!(gram < 1e-13, "against {against}: wᵀMw − I {gram:e}");
+            assert!(overlap < 1e-13, "against {against}: overlap {overlap:e}");
+        }
     }
 
     /// A block coupled to the last two blocks of the basis (what the Lanczos recurrence
