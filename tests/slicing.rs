@@ -1,5 +1,7 @@
 //! Spectrum slicing: complete clusters, the single band's answer, clusters on a boundary.
 
+mod common;
+
 use adf::eigen::slicing::Slicing;
 use adf::eigen::{self, Backend, EigenOptions, Eigenpairs};
 use adf::mesh;
@@ -278,5 +280,26 @@ fn a_torus_slices_as_it_solves_in_one_band_with_either_mass() {
             assert_sound(&op, &pairs);
             assert_same_values(&pairs, &reference);
         }
+    }
+}
+
+#[test]
+fn real_meshes_sliced_by_default_stay_orthonormal_and_match_the_single_band() {
+    // PSB models at k = 600 (sliced by default): one slice of 161 was M-orthogonal only
+    // to 1e-8, and one of 81 to 1.4e-8, before the ill-conditioned start blocks were
+    // normalised twice; the icosphere never showed it.
+    for id in [161, 81] {
+        let m = mesh::load(common::shared().join(format!("psb/off/{id}.off"))).unwrap();
+        let op = LaplaceBeltrami::new(&m, MassKind::Lumped).unwrap();
+        let k = 600;
+        let pairs = solve(&op, k, EigenOptions::default());
+        assert!(
+            pairs.stats.slices.len() >= 5,
+            "PSB {id}: {}",
+            pairs.stats.method
+        );
+        assert_counts_consistent(&pairs, k);
+        assert_sound(&op, &pairs);
+        assert_same_values(&pairs, &solve(&op, k, single()));
     }
 }
