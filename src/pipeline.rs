@@ -203,6 +203,17 @@ impl EigenResult<'_> {
         out
     }
 
+    /// Each input vertex's row of the eigenvectors (`None`: dropped by the preparation): a
+    /// writer that streams the vectors in the input's numbering needs no copy of them
+    /// (k = 1000 on 163k vertices: 1.3 GB).
+    pub fn input_rows(&self) -> Vec<Option<u32>> {
+        let mut rows = vec![None; self.prepared.input_vertices];
+        for (v, &origin) in self.prepared.vertex_origin.iter().enumerate() {
+            rows[origin as usize] = Some(v as u32);
+        }
+        rows
+    }
+
     /// The summary `adf eigen --json` prints (`total` seconds from the caller's clock).
     pub fn summary(&self, total_seconds: f64) -> Value {
         let (p, pairs) = (self.prepared, &self.pairs);

@@ -43,9 +43,13 @@ pub fn run(
         output::refuse_overwriting_input(&evecs, &[path])?;
         output::write_npy(&evals, &[k], |i| pairs.values[i])?;
         // Rows in the input's vertex numbering; NaN rows for vertices that were dropped.
+        // Streamed from the vectors themselves: a flat copy in the input's numbering took
+        // the peak of k = 1000 on 163k vertices from 1.79 to 2.50 GiB.
         let n = p.input_vertices;
-        let flat = r.vectors_flat_in_input_numbering();
-        output::write_npy(&evecs, &[n, k], |i| flat[(i % k) * n + i / k])?;
+        let rows = r.input_rows();
+        output::write_npy(&evecs, &[n, k], |i| {
+            rows[i / k].map_or(f64::NAN, |v| pairs.vectors[(v as usize, i % k)])
+        })?;
     }
     let total = start.elapsed().as_secs_f64();
     let [operator_seconds, solve_seconds] = r.seconds;
