@@ -634,9 +634,18 @@ impl<D: BlockDevice> FilteredSubspace<'_, D> {
                 col[i] /= s;
             }
         }
-        let values = super::lanczos::rayleigh_quotients(op, x.as_ref());
-        let (values, x, _) = super::lanczos::sorted_pairs(values, x, vec![0.0; k]);
-        let residuals = super::relative_residuals(op, &values, x.as_ref());
+        // Values and residuals from one product with L per column; residuals scaled by λ₁
+        // of the sorted values, as `relative_residuals` after sorting would.
+        let parts = super::residual_parts(op, x.as_ref());
+        let values: Vec<f64> = parts.iter().map(|p| p[0]).collect();
+        let mut ascending = values.clone();
+        ascending.sort_by(f64::total_cmp);
+        let lambda1 = super::second_value(&ascending);
+        let residuals = parts
+            .iter()
+            .map(|&p| super::scaled_residual(p, lambda1))
+            .collect();
+        let (values, x, residuals) = super::lanczos::sorted_pairs(values, x, residuals);
         t.residual += tic.elapsed().as_secs_f64();
         progress.finish();
         // A clear failure rather than a wrong answer: far above the target means the f32

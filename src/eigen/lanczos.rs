@@ -1281,11 +1281,6 @@ fn permute_columns_seq(mut y: MatMut<'_, f64>, order: &[usize]) {
     }
 }
 
-/// `λ_j = φ_jᵀLφ_j / φ_jᵀMφ_j` in f64 (L in edge-difference form).
-pub(crate) fn rayleigh_quotients(op: &LaplaceBeltrami, y: MatRef<'_, f64>) -> Vec<f64> {
-    super::residual_parts(op, y).iter().map(|p| p[0]).collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
