@@ -12,8 +12,17 @@
 //! relative accuracy; the result `x + e` is summed in f64 on the host. Final eigenvalues
 //! are Rayleigh quotients in f64 and final residuals are evaluated in f64.
 
+use super::base::columns::sorted_pairs;
+use super::base::dense;
+use super::base::dense::DENSE_MAX_VERTICES;
+use super::base::machine::{available_cores, check_solve_memory, par_map, with_threads};
+use super::base::random::SplitMix64;
+use super::base::residual::{residual_parts, scaled_residual, second_value};
+use super::base::small_eigen::sym_eig_desc;
 use super::block::{BlockDevice, PanelId, StepCoef};
-use super::{Backend, EigenOptions, EigenSolver, Eigenpairs, SolveStats, check_k};
+use super::pairs::{
+    Backend, EigenOptions, EigenSolver, Eigenpairs, IterativeStats, SolveStats, check_k,
+};
 use crate::error::{Error, Result};
 use crate::operator::{LaplaceBeltrami, Mass};
 use crate::progress::Progress;
@@ -94,7 +103,7 @@ pub fn spectral_upper_bound(op: &LaplaceBeltrami, seed: u64) -> f64 {
         })
         .fold(0.0, f64::max);
     let steps = 40.min(n);
-    let mut rng = super::lanczos::SplitMix64(seed ^ 0x5ca1_ab1e);
+    let mut rng = SplitMix64(seed ^ 0x5ca1_ab1e);
     let mnorm = |x: &[f64]| x.iter().zip(m).map(|(a, w)| a * a * w).sum::<f64>().sqrt();
     let mut v: Vec<f64> = (0..n).map(|_| rng.next_f64()).collect();
     let s = mnorm(&v);
@@ -134,7 +143,7 @@ pub fn spectral_upper_bound(op: &LaplaceBeltrami, seed: u64) -> f64 {
             0.0
         }
     });
-    let (vals, vecs) = super::lanczos::sym_eig_desc(t.as_ref());
+    let (vals, vecs) = sym_eig_desc(t.as_ref());
     let bound = vals[0] + (betas[k - 1] * vecs[(k - 1, 0)]).abs();
     (bound * 1.01).min(gershgorin)
 }
@@ -151,7 +160,7 @@ fn inverse_sqrt(s: &Mat<f64>) -> Mat<f64> {
         })
         .collect();
     let scaled = Mat::from_fn(m, m, |i, j| d[i] * s[(i, j)] * d[j]);
-    let (vals, vecs) = super::lanczos::sym_eig_desc(scaled.as_ref());
+    let (vals, vecs) = sym_eig_desc(scaled.as_ref());
     let floor = vals[0].max(f64::MIN_POSITIVE) * 1e-7;
     let inv: Vec<f64> = vals.iter().map(|&v| 1.0 / v.max(floor).sqrt()).collect();
     Mat::from_fn(m, m, |i, j| d[i] * vecs[(i, j)] * inv[j])
@@ -302,7 +311,7 @@ fn orthonormalise_against(done: faer::MatRef<'_, f64>, mass: &[f64], xs: &mut [V
             }
         }
     };
-    let per = xs.len().div_ceil(super::available_cores().max(1)).max(1);
+    let per = xs.len().div_ceil(available_cores().max(1)).max(1);
     std::thread::scope(|scope| {
         for chunk in xs.chunks_mut(per) {
             let (project, cols) = (&project, &cols);
@@ -334,7 +343,7 @@ fn degree_for(amp: f64, a: f64, b: f64, lref: f64, max: usize) -> usize {
 
 impl<D: BlockDevice> EigenSolver for FilteredSubspace<'_, D> {
     fn solve(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
-        super::with_threads(self.options.threads, || self.solve_capped(k, progress))
+        with_threads(self.options.threads, || self.solve_capped(k, progress))
     }
 }
 
@@ -348,13 +357,13 @@ impl<D: BlockDevice> FilteredSubspace<'_, D> {
         let w = self.dev.panel_width();
         let guard = (k / 5).max(16);
         let m = (k + guard).div_ceil(w) * w;
-        let dense = n <= super::lanczos::DENSE_MAX_VERTICES || 3 * m > n;
+        let dense = n <= DENSE_MAX_VERTICES || 3 * m > n;
         // Iterative: the f64 results and refinement blocks on the host (the device's own
         // limits are checked by the device).
-        super::check_solve_memory(n, k, dense, k + 3 * w)?;
+        check_solve_memory(n, k, dense, k + 3 * w)?;
         if dense {
             // Too small for subspace iteration to make sense: the dense path, labelled.
-            let mut pairs = super::dense::solve(op, k)?;
+            let mut pairs = dense::solve(op, k)?;
             pairs.stats.backend = self.backend.name().into();
             pairs.stats.method =
                 format!("dense (mesh of {n} vertices too small for the iterative solver)");
@@ -458,7 +467,7 @@ impl<D: BlockDevice> FilteredSubspace<'_, D> {
             t.applications += active;
             let t2 = inverse_sqrt(&s);
             let h = t2.transpose() * &g * &t2;
-            let (vals, vecs) = super::lanczos::sym_eig_desc(h.as_ref());
+            let (vals, vecs) = sym_eig_desc(h.as_ref());
             // Ascending order.
             let q = Mat::from_fn(active, active, |i, j| vecs[(i, active - 1 - j)]);
             let c = &t2 * &q;
@@ -545,7 +554,7 @@ impl<D: BlockDevice> FilteredSubspace<'_, D> {
                 // traces of lower eigenvectors grow: remove them in f64 (CGS2 against the
                 // finished columns, then in order within the panel).
                 orthonormalise_against(x.as_ref().subcols(0, q * w), mass, &mut xs);
-                let checked = super::par_map(&xs, |xc| host_residual(op, mass, xc, lambda1));
+                let checked = par_map(&xs, |xc| host_residual(op, mass, xc, lambda1));
                 if round == MAX_REFINE_ROUNDS || checked.iter().all(|c| c.2 <= tol) {
                     break;
                 }
@@ -636,16 +645,13 @@ impl<D: BlockDevice> FilteredSubspace<'_, D> {
         }
         // Values and residuals from one product with L per column; residuals scaled by λ₁
         // of the sorted values, as `relative_residuals` after sorting would.
-        let parts = super::residual_parts(op, x.as_ref());
+        let parts = residual_parts(op, x.as_ref());
         let values: Vec<f64> = parts.iter().map(|p| p[0]).collect();
         let mut ascending = values.clone();
         ascending.sort_by(f64::total_cmp);
-        let lambda1 = super::second_value(&ascending);
-        let residuals = parts
-            .iter()
-            .map(|&p| super::scaled_residual(p, lambda1))
-            .collect();
-        let (values, x, residuals) = super::lanczos::sorted_pairs(values, x, residuals);
+        let lambda1 = second_value(&ascending);
+        let residuals = parts.iter().map(|&p| scaled_residual(p, lambda1)).collect();
+        let (values, x, residuals) = sorted_pairs(values, x, residuals);
         t.residual += tic.elapsed().as_secs_f64();
         progress.finish();
         // A clear failure rather than a wrong answer: far above the target means the f32
@@ -674,7 +680,7 @@ impl<D: BlockDevice> FilteredSubspace<'_, D> {
             polished: false,
             slices_at_once: 0,
             slices: Vec::new(),
-            iterative: Some(super::IterativeStats {
+            iterative: Some(IterativeStats {
                 adapter: self.dev.adapter(),
                 upload_seconds: self.setup_seconds,
                 iterate_seconds: start.elapsed().as_secs_f64() - t.refine - t.residual,

@@ -23,61 +23,27 @@
 //! many at a time as memory allows (their bases are the working set); on separate machines
 //! each slice is one job given its interval.
 
-use super::lanczos::{ShiftInvertLanczos, ShiftedFactor};
-use super::{EigenOptions, Eigenpairs};
+use super::base::columns::{mass_apply, permute_columns, restart_in_place, sorted_pairs};
+use super::base::machine::{available_cores, check_solve_memory, parallelism, with_threads};
+use super::base::residual::{residual_parts, scaled_residual, second_value, stiffness_apply};
+use super::base::shifted::ShiftedFactor;
+use super::base::small_eigen::sym_eig_desc;
+use super::lanczos::ShiftInvertLanczos;
+pub use super::pairs::{DEFAULT_SLICE_PAIRS, SliceStats, Slicing};
+use super::pairs::{EigenOptions, Eigenpairs};
 use crate::error::{Error, Result};
 use crate::operator::LaplaceBeltrami;
 use crate::progress::Progress;
 use faer::Mat;
 use faer::prelude::*;
 use faer::sparse::linalg::cholesky::SymbolicCholesky;
-use serde::Serialize;
 use std::sync::Arc;
 use std::time::Instant;
-
-/// When to slice.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum Slicing {
-    /// Slice when k is large enough for it to pay (see [`wanted`]).
-    #[default]
-    Auto,
-    /// Always one band.
-    Off,
-    /// Slice whenever the mesh is large enough to hold two slices.
-    On,
-}
-
-/// One slice of a sliced solve, for the JSON output.
-#[derive(Clone, Debug, Default, Serialize)]
-pub struct SliceStats {
-    /// The centre c of the slice's shift-invert solve, `(L − cM)⁻¹M` (the first slice's is
-    /// −σ: it is solved with the positive definite `L + σM`).
-    pub shift: f64,
-    /// The eigenvalues this slice owns: `(lo, hi]`.
-    pub interval: [f64; 2],
-    /// Eigenvalues below `lo` and below `hi`, from the inertia of `L − βM`.
-    pub count_below: [usize; 2],
-    /// Pairs returned by this slice (= the counts' difference, up to k).
-    pub pairs: usize,
-    /// Operator applications.
-    pub operator_applications: usize,
-    /// Columns of its Krylov basis.
-    pub basis_size: usize,
-    /// Whether its converged pairs needed the refining step (a step of inverse iteration)
-    /// to reach the tolerance in f64.
-    pub polished: bool,
-    /// Seconds: factorisation and solve.
-    pub seconds: f64,
-}
 
 /// Slices converge to this fraction of the requested tolerance: pairs of different slices
 /// are M-orthogonal only to about residual × λ / gap, and 1e-9 keeps that below 1e-10 where
 /// 1e-8 measured 2e-10 (k = 1000 on a 10k sphere, slices 2 and 4).
 const SLICE_TOLERANCE_FACTOR: f64 = 0.1;
-
-/// Pairs per slice when none is given: a basis of 3× this stays cheap to orthogonalise.
-pub const DEFAULT_SLICE_PAIRS: usize = 100;
 
 /// Whether a request of `k` pairs on `n` vertices is sliced.
 pub(crate) fn wanted(n: usize, k: usize, options: &EigenOptions) -> bool {
@@ -117,7 +83,7 @@ fn count_below(
     // A boundary exactly on an eigenvalue gives a zero pivot: nudge it.
     let mut b = beta;
     for _ in 0..4 {
-        let par = super::parallelism(options.threads);
+        let par = parallelism(options.threads);
         match ShiftedFactor::count_below_shift(op, symbolic, -b, par) {
             Ok(count) => return Ok(count),
             Err(_) => b *= 1.0 + 1e-9,
@@ -153,11 +119,11 @@ pub(crate) fn solve(
     let s = slice_pairs(options);
     let n = op.n();
     // The result and one slice's basis, before any factorisation is made.
-    super::check_solve_memory(n, k, false, k + 3 * (s + guard(s)) + 64)?;
+    check_solve_memory(n, k, false, k + 3 * (s + guard(s)) + 64)?;
     // One fill-reducing ordering for every count and slice (0.22-0.3 s of each 0.7 s
     // factorisation on 163k vertices, ~20 of them at k = 1000).
     let symbolic = band.symbolic()?.clone();
-    let cores = super::available_cores();
+    let cores = available_cores();
     let total_threads = if options.threads == 0 {
         cores
     } else {
@@ -419,22 +385,22 @@ pub(crate) fn solve(
             continue;
         }
         let end = (j..k).find(|&i| !changed[i]).unwrap_or(k);
-        let parts = super::residual_parts(op, vectors.as_ref().subcols(j, end - j));
+        let parts = residual_parts(op, vectors.as_ref().subcols(j, end - j));
         for (i, p) in parts.into_iter().enumerate() {
             values[j + i] = p[0];
             fresh.push((j + i, p));
         }
         j = end;
     }
-    let lambda1 = super::second_value(&values);
+    let lambda1 = second_value(&values);
     for (i, p) in fresh {
-        residuals[i] = super::scaled_residual(p, lambda1);
+        residuals[i] = scaled_residual(p, lambda1);
     }
     let worst = residuals.iter().cloned().fold(0.0, f64::max);
     if worst > options.tolerance {
         return Ok(None);
     }
-    let (values, vectors, residuals) = super::lanczos::sorted_pairs(values, vectors, residuals);
+    let (values, vectors, residuals) = sorted_pairs(values, vectors, residuals);
 
     // 5. Report.
     let mut stats = solved[0].stats.clone();
@@ -601,7 +567,7 @@ fn solve_in_place(
         total = total.max(filled + columns(j));
         filled += width(j);
     }
-    super::check_solve_memory(n, k, false, total + 2 * options.block_size)?;
+    check_solve_memory(n, k, false, total + 2 * options.block_size)?;
     let mut work = Mat::<f64>::zeros(n, total);
     let mut solved: Vec<Option<Solved>> = (0..slices).map(|_| None).collect();
     for &j in &order {
@@ -624,7 +590,7 @@ fn solve_in_place(
     let from: Vec<usize> = (1..=slices)
         .flat_map(|j| offsets[j]..offsets[j] + width(j))
         .collect();
-    super::lanczos::permute_columns(work.as_mut().subcols_mut(0, k), &from);
+    permute_columns(work.as_mut().subcols_mut(0, k), &from);
     work.truncate(n, k);
     release_spare_columns(&mut work, total);
     let solved = solved
@@ -700,7 +666,7 @@ fn run_jobs<T: Send>(
     std::thread::scope(|scope| {
         for _ in 0..jobs.max(1) {
             scope.spawn(|| {
-                super::with_threads(threads, || {
+                with_threads(threads, || {
                     loop {
                         if failed.load(std::sync::atomic::Ordering::SeqCst) {
                             break;
@@ -758,13 +724,13 @@ fn joint_rayleigh_ritz(
     let block = x.as_mut().subcols_mut(lo, m);
     {
         let (mass_part, stiffness_part) = products.rb_mut().split_at_col_mut(m);
-        super::lanczos::mass_apply(&op.mass, block.rb(), mass_part);
-        super::stiffness_apply(op, block.rb(), stiffness_part);
+        mass_apply(&op.mass, block.rb(), mass_part);
+        stiffness_apply(op, block.rb(), stiffness_part);
     }
     // [BᵀMB, BᵀLB] in one pass over B.
     let both = block.rb().transpose() * products.rb();
     let g = both.as_ref().subcols(0, m);
-    let (s, u) = super::lanczos::sym_eig_desc(g);
+    let (s, u) = sym_eig_desc(g);
     if s.last().is_none_or(|&v| !(v > 1e-8)) {
         return Err(Error::Numerical(
             "spectrum slicing: pairs of neighbouring slices are not independent".into(),
@@ -774,9 +740,9 @@ fn joint_rayleigh_ritz(
     // the eigen-decomposition of Tᵀ (BᵀLB) T.
     let t = Mat::from_fn(m, m, |i, j| u[(i, j)] / s[j].sqrt());
     let a = t.transpose() * both.as_ref().subcols(m, m) * &t;
-    let (_, w) = super::lanczos::sym_eig_desc(a.as_ref());
+    let (_, w) = sym_eig_desc(a.as_ref());
     let w = Mat::from_fn(m, m, |i, j| w[(i, m - 1 - j)]);
     let transform = &t * &w;
-    super::lanczos::restart_in_place(block, transform.as_ref(), m, super::parallelism(0));
+    restart_in_place(block, transform.as_ref(), m, parallelism(0));
     Ok(())
 }

@@ -20,7 +20,7 @@ impl CpuDevice {
     /// worker threads (0: all cores).
     pub fn new(op: DeviceOperator, panel_width: usize, threads: usize) -> Self {
         let threads = if threads == 0 {
-            crate::eigen::available_cores()
+            crate::eigen::base::machine::available_cores()
         } else {
             threads
         };

@@ -1,12 +1,24 @@
-//! Dense generalised eigen-solve for small meshes (or k close to N), with faer.
+//! Dense generalised eigen-solve for small meshes (or k close to N), with faer: the floor
+//! every iterative solver hands such requests to, and when it does.
 
-use super::{Eigenpairs, SolveStats};
+use super::columns::sorted_pairs;
+use super::residual::rayleigh_quotients_and_residuals;
+use crate::eigen::pairs::{Eigenpairs, SolveStats};
 use crate::error::{Error, Result};
 use crate::operator::{LaplaceBeltrami, Mass};
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
 use faer::{Mat, Par, Side};
+
+/// Meshes up to this size go to a dense solver (no factorisation is made for them).
+pub(crate) const DENSE_MAX_VERTICES: usize = 400;
+
+/// Meshes this small, or requests this close to N, go to a dense solver: a Krylov basis
+/// would be a large fraction of the space anyway.
+pub(crate) fn use_dense(n: usize, basis: usize) -> bool {
+    n <= DENSE_MAX_VERTICES || 2 * basis > n
+}
 
 /// All eigenpairs of `L φ = λ M φ` by reduction to a standard symmetric problem, the first k
 /// returned. O(N³): only for small N.
@@ -44,8 +56,8 @@ pub(crate) fn solve(op: &LaplaceBeltrami, k: usize) -> Result<Eigenpairs> {
         }
     };
     // Rayleigh quotients in f64 (L in edge-difference form), as for the iterative path.
-    let (values, residuals) = super::rayleigh_quotients_and_residuals(op, vectors.as_ref());
-    let (values, vectors, residuals) = super::lanczos::sorted_pairs(values, vectors, residuals);
+    let (values, residuals) = rayleigh_quotients_and_residuals(op, vectors.as_ref());
+    let (values, vectors, residuals) = sorted_pairs(values, vectors, residuals);
     Ok(Eigenpairs {
         values,
         vectors,

@@ -7,7 +7,10 @@
 //! matrix `wᵀMw`. A verification pass on the normalised block ("twice is enough") thus costs
 //! one read of `v` instead of two. Chunks are split over threads.
 
-use super::lanczos::{SplitMix64, mass_apply, sym_eig_desc};
+use super::columns::mass_apply;
+use super::machine::{available_cores, parallelism, split_rows};
+use super::random::SplitMix64;
+use super::small_eigen::sym_eig_desc;
 use crate::operator::Mass;
 use faer::linalg::matmul::matmul;
 use faer::prelude::*;
@@ -24,7 +27,7 @@ pub(crate) struct BlockOrtho<'m> {
 /// Rows per chunk so that a chunk of the basis (`rows × j` f64) stays near 256 KiB (in L2;
 /// measured faster than 1 MiB and 4 MiB chunks), and so that the chunk's scratch
 /// (`rows × b` f64) stays under glibc's mmap threshold, which this crate fixes at 128 KiB
-/// ([`super::limit_heap_retention`]): above it the scratch was mapped, faulted in and
+/// ([`crate::eigen::limit_heap_retention`]): above it the scratch was mapped, faulted in and
 /// unmapped at every sweep.
 fn chunk_rows(j: usize, b: usize) -> usize {
     let target: usize = 32_768;
@@ -49,11 +52,11 @@ impl<'m> BlockOrtho<'m> {
         BlockOrtho {
             mass,
             threads: if threads == 0 {
-                super::available_cores()
+                available_cores()
             } else {
                 threads
             },
-            par: super::parallelism(threads),
+            par: parallelism(threads),
         }
     }
 
@@ -91,7 +94,7 @@ impl<'m> BlockOrtho<'m> {
             return (c, g);
         };
         let threads = self.threads.min(n.div_ceil(4096)).max(1);
-        let pieces = super::split_rows(w, threads);
+        let pieces = split_rows(w, threads);
         let partial: Vec<(Mat<f64>, Mat<f64>)> = super::team::map(pieces, |(r0, mut wp)| {
             let mut c = Mat::<f64>::zeros(j, b);
             let mut g = Mat::<f64>::zeros(b, b);
@@ -147,9 +150,9 @@ impl<'m> BlockOrtho<'m> {
     /// small is over before a sleeping thread pool would wake.
     fn times_small(&self, w: MatMut<'_, f64>, z: MatMut<'_, f64>, t: MatRef<'_, f64>) {
         let threads = self.threads.min(w.nrows().div_ceil(4096)).max(1);
-        let pieces: Vec<_> = super::split_rows(w, threads)
+        let pieces: Vec<_> = split_rows(w, threads)
             .into_iter()
-            .zip(super::split_rows(z, threads))
+            .zip(split_rows(z, threads))
             .map(|((_, w), (_, z))| (w, z))
             .collect();
         super::team::for_each(pieces, |(mut w, mut z)| {

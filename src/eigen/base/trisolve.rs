@@ -15,6 +15,7 @@
 //! ancestors of them all) last. Subtrees never touch each other's rows, so each thread
 //! sweeps its subtree with all 8 columns; only the top is swept by one thread.
 
+use super::machine::{split_columns, split_rows};
 use faer::MatMut;
 use faer::prelude::*;
 use faer::sparse::linalg::cholesky::{SymbolicCholesky, SymbolicCholeskyRaw};
@@ -391,13 +392,13 @@ impl ColumnFactor {
             return;
         }
         if k.div_ceil(8) < threads && threads >= 2 && self.subtrees() >= 2 {
-            for (_, part) in super::split_columns(x, k.div_ceil(8)) {
+            for (_, part) in split_columns(x, k.div_ceil(8)) {
                 self.solve_group(part, true, ordered);
             }
             return;
         }
         let groups = k.div_ceil(8).max(threads.min(k)).min(k);
-        let parts = super::split_columns(x, groups);
+        let parts = split_columns(x, groups);
         let threads = threads.clamp(1, parts.len());
         if threads == 1 {
             for (_, part) in parts {
@@ -531,7 +532,7 @@ impl ColumnFactor {
         ordered: bool,
     ) {
         let k = x.ncols();
-        let pieces = super::split_rows(x, parts.max(1));
+        let pieces = split_rows(x, parts.max(1));
         super::team::for_each(pieces, |(r0, mut piece)| {
             let rows = piece.nrows();
             let inv = &self.inv[r0..r0 + rows];
@@ -855,7 +856,8 @@ fn fnmadd<const FUSED: bool>(a: f64, b: f64, c: f64) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::super::lanczos::{ShiftedFactor, SplitMix64};
+    use super::super::random::SplitMix64;
+    use super::super::shifted::ShiftedFactor;
     use crate::operator::{LaplaceBeltrami, MassKind};
     use faer::{Mat, MatRef, Par};
 
