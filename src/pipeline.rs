@@ -492,7 +492,8 @@ impl SkeletonResult<'_> {
     pub fn vertex_labels_in_input_numbering(&self) -> Vec<u32> {
         let p = self.prepared;
         let mut out = vec![u32::MAX; p.input_vertices];
-        let labels = crate::output::vertex_labels(&p.mesh, &self.analysis.face_labels);
+        let labels =
+            crate::skeleton::segment_boundaries::vertex_labels(&p.mesh, &self.analysis.face_labels);
         for (v, l) in labels.into_iter().enumerate() {
             if l != u32::MAX {
                 out[p.vertex_origin[v] as usize] = l;

@@ -306,7 +306,7 @@ impl Legend {
                     let (c, r) = (i / rows, i % rows);
                     let x = x0 + c as f32 * column_width;
                     let y = top + r as f32 * row;
-                    let colour = crate::output::segment_colour(l);
+                    let colour = crate::skeleton::segment_boundaries::segment_colour(l);
                     let s = px.round() as i64;
                     for dy in 0..s {
                         for dx in 0..s {

@@ -503,7 +503,7 @@ fn prepare(
     let split;
     let (mesh, face_segment) = match colouring {
         Colouring::Segments(l) => {
-            split = crate::output::split_at_segment_boundaries(mesh, l);
+            split = crate::skeleton::segment_boundaries::split_at_segment_boundaries(mesh, l);
             (&split.0, Some(&split.1))
         }
         _ => (mesh, None),
@@ -513,7 +513,7 @@ fn prepare(
     for (fi, f) in mesh.faces.iter().enumerate() {
         let colour = match face_segment {
             Some(l) => {
-                let c = crate::output::segment_colour(l[fi]);
+                let c = crate::skeleton::segment_boundaries::segment_colour(l[fi]);
                 [
                     c[0] as f32 / 255.0,
                     c[1] as f32 / 255.0,
