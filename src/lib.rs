@@ -49,10 +49,12 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod batch;
+pub mod correspondence;
 pub mod eigen;
 pub mod error;
 pub mod evaluate;
 pub mod field;
+pub mod geodesic;
 pub mod mesh;
 pub mod operator;
 pub mod output;

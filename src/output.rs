@@ -129,8 +129,8 @@ pub fn write_npy_indices(path: &Path, values: &[u32]) -> Result<()> {
     })
 }
 
-/// Reads back an f64 `.npy` written by [`write_npy`] (or NumPy): shape and data.
-pub fn read_npy(path: &Path) -> Result<(Vec<usize>, Vec<f64>)> {
+/// A `.npy` file's element type, shape and data bytes (little-endian, C order only).
+fn read_npy_raw(path: &Path) -> Result<(String, Vec<usize>, Vec<u8>)> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let bad = |m: &str| Error::parse(path, format!("not a readable .npy: {m}"));
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
@@ -154,9 +154,15 @@ pub fn read_npy(path: &Path) -> Result<(Vec<usize>, Vec<f64>)> {
             .ok_or_else(|| bad("short header"))?,
     )
     .map_err(|_| bad("header is not text"))?;
-    if !header.contains("'<f8'") || header.contains("'fortran_order': True") {
-        return Err(bad("only little-endian f64 in C order is supported"));
+    if header.contains("'fortran_order': True") {
+        return Err(bad("only C order is supported"));
     }
+    let descr = header
+        .split("'descr':")
+        .nth(1)
+        .and_then(|s| s.split('\'').nth(1))
+        .ok_or_else(|| bad("no descr"))?
+        .to_owned();
     let shape_text = header
         .split("'shape':")
         .nth(1)
@@ -167,7 +173,17 @@ pub fn read_npy(path: &Path) -> Result<(Vec<usize>, Vec<f64>)> {
         .split(',')
         .filter_map(|s| s.trim().parse().ok())
         .collect();
-    let data: Vec<f64> = bytes[start + hlen..]
+    Ok((descr, shape, bytes[start + hlen..].to_vec()))
+}
+
+/// Reads back an f64 `.npy` written by [`write_npy`] (or NumPy): shape and data.
+pub fn read_npy(path: &Path) -> Result<(Vec<usize>, Vec<f64>)> {
+    let (descr, shape, bytes) = read_npy_raw(path)?;
+    let bad = |m: &str| Error::parse(path, format!("not a readable .npy: {m}"));
+    if descr != "<f8" {
+        return Err(bad("only little-endian f64 in C order is supported"));
+    }
+    let data: Vec<f64> = bytes
         .chunks_exact(8)
         .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
         .collect();
@@ -175,6 +191,49 @@ pub fn read_npy(path: &Path) -> Result<(Vec<usize>, Vec<f64>)> {
         return Err(bad("data length does not match the shape"));
     }
     Ok((shape, data))
+}
+
+/// Writes a 1-D little-endian int64 `.npy` (a vertex map), atomically.
+pub fn write_npy_i64(path: &Path, values: &[i64]) -> Result<()> {
+    write_atomic(path, |w| {
+        w.write_all(&npy_header_of(&[values.len()], "<i8"))?;
+        for v in values {
+            w.write_all(&v.to_le_bytes())?;
+        }
+        Ok(())
+    })
+}
+
+/// Reads a 1-D integer `.npy` (int64, int32, uint32 or uint64, little-endian) as i64: vertex
+/// maps and ground truth.
+pub fn read_npy_indices(path: &Path) -> Result<Vec<i64>> {
+    let (descr, shape, bytes) = read_npy_raw(path)?;
+    let bad = |m: String| Error::parse(path, format!("not a vertex index array: {m}"));
+    if shape.len() != 1 {
+        return Err(bad(format!("expected a 1-D array, got shape {shape:?}")));
+    }
+    let width = match descr.as_str() {
+        "<i8" | "<u8" => 8,
+        "<i4" | "<u4" => 4,
+        other => {
+            return Err(bad(format!(
+                "expected int64, int32, uint32 or uint64, got dtype {other:?}"
+            )));
+        }
+    };
+    if bytes.len() != shape[0] * width {
+        return Err(bad("data length does not match the shape".into()));
+    }
+    let values: Vec<i64> = bytes
+        .chunks_exact(width)
+        .map(|c| match descr.as_str() {
+            "<i8" => i64::from_le_bytes(c.try_into().unwrap()),
+            "<u8" => u64::from_le_bytes(c.try_into().unwrap()).min(i64::MAX as u64) as i64,
+            "<i4" => i32::from_le_bytes(c.try_into().unwrap()) as i64,
+            _ => u32::from_le_bytes(c.try_into().unwrap()) as i64,
+        })
+        .collect();
+    Ok(values)
 }
 
 /// Writes the mesh as binary little-endian PLY with one `float` vertex property per

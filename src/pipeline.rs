@@ -609,3 +609,109 @@ pub fn face_labels_for_prepared(
         kept
     )))
 }
+
+/// Geodesic distances (heat method) on a prepared mesh from input vertices, in the input's
+/// numbering (NaN for a vertex left out): one column, the distance to the nearest source, or
+/// one per source with `each`.
+pub fn geodesic(p: &mesh::Prepared, from: &[usize], each: bool) -> Result<Vec<Vec<f64>>> {
+    let to_prepared = crate::correspondence::input_to_prepared(p);
+    let sources: Vec<u32> = from
+        .iter()
+        .map(|&i| {
+            to_prepared.get(i).copied().flatten().ok_or_else(|| {
+                Error::InvalidRequest(if i >= p.input_vertices {
+                    format!(
+                        "source vertex {i} does not exist: the mesh has {} vertices (0 to {})",
+                        p.input_vertices,
+                        p.input_vertices.saturating_sub(1)
+                    )
+                } else {
+                    format!(
+                        "source vertex {i} is not part of the analysed mesh (unreferenced or in a dropped component)"
+                    )
+                })
+            })
+        })
+        .collect::<Result<_>>()?;
+    let g = crate::geodesic::HeatGeodesics::new(&p.mesh)?;
+    Ok(if each {
+        let d = g.distances_from_each(&sources)?;
+        (0..d.ncols())
+            .map(|j| {
+                p.vertex_values_to_input(&d.col(j).iter().copied().collect::<Vec<_>>(), f64::NAN)
+            })
+            .collect()
+    } else {
+        vec![p.vertex_values_to_input(&g.distances(&sources)?, f64::NAN)]
+    })
+}
+
+/// A match between two prepared meshes, its maps in the input files' numbering.
+pub struct MatchResult {
+    /// Target input vertex → source input vertex (−1: left out of the analysis).
+    pub p2p: Vec<i64>,
+    /// Source input vertex → target input vertex.
+    pub p2p_reverse: Vec<i64>,
+    /// The functional map (target coefficients = C · source coefficients).
+    pub fmap: faer::Mat<f64>,
+    /// The summary.
+    pub details: crate::correspondence::MatchDetails,
+}
+
+/// The match options for these settings (backend and solver options; the rest default).
+pub fn match_options(settings: &Settings) -> Result<crate::correspondence::MatchOptions> {
+    Ok(crate::correspondence::MatchOptions {
+        backend: settings.backend,
+        eigen: settings.eigen_options()?,
+        ..Default::default()
+    })
+}
+
+/// Matches a prepared target to a source side already computed ([`crate::correspondence::Shape`]).
+pub fn match_prepared(
+    source_prepared: &mesh::Prepared,
+    source: &crate::correspondence::Shape,
+    target_prepared: &mesh::Prepared,
+    options: &crate::correspondence::MatchOptions,
+    progress: &Progress,
+) -> Result<MatchResult> {
+    use crate::correspondence::{Shape, map_to_input, match_shapes};
+    let target = Shape::new(&target_prepared.mesh, options, progress)?;
+    let m = match_shapes(source, &target, options, progress)?;
+    Ok(MatchResult {
+        p2p: map_to_input(&m.p2p, source_prepared, target_prepared),
+        p2p_reverse: map_to_input(&m.p2p_reverse, target_prepared, source_prepared),
+        fmap: m.fmap,
+        details: m.details,
+    })
+}
+
+/// Pointwise descriptors of a prepared mesh in the input's numbering (N_input × count, NaN
+/// rows for dropped vertices), from its lowest `k` eigenpairs.
+pub fn descriptors(
+    p: &mesh::Prepared,
+    kind: crate::correspondence::descriptors::DescriptorKind,
+    count: usize,
+    k: usize,
+    settings: &Settings,
+    progress: &Progress,
+) -> Result<Vec<Vec<f64>>> {
+    let op = crate::operator::LaplaceBeltrami::new(&p.mesh, crate::operator::MassKind::Lumped)?;
+    let pairs = crate::eigen::solve(
+        &op,
+        k,
+        settings.backend,
+        &settings.eigen_options()?,
+        progress,
+    )?;
+    let d = crate::correspondence::descriptors::descriptors(
+        &pairs.values,
+        pairs.vectors.as_ref(),
+        op.area,
+        kind,
+        count,
+    )?;
+    Ok((0..d.ncols())
+        .map(|j| p.vertex_values_to_input(&d.col(j).iter().copied().collect::<Vec<_>>(), f64::NAN))
+        .collect())
+}

@@ -35,7 +35,8 @@
 //! meshes); the band solvers `lanczos` (shift-invert block Lanczos, with its Chebyshev
 //! filter) and `chfsi` (filtered subspace iteration on a [`block`] device); [`slicing`], which
 //! runs band solves per slice of the spectrum; `direct`, the CPU backend's choice among
-//! them; and this module, which makes a backend's solver.
+//! them; and this module, which makes a backend's solver. [`ShiftedSystem`] lends the
+//! shifted factorisation to stages that solve with it (geodesics).
 
 mod base;
 pub mod block;
@@ -44,6 +45,7 @@ mod direct;
 mod lanczos;
 pub mod pairs;
 pub mod slicing;
+mod system;
 
 pub(crate) use base::machine::available_cores;
 pub use base::machine::limit_heap_retention;
@@ -52,6 +54,7 @@ pub use block::AdapterInfo;
 pub use chfsi::{FilteredSubspace, ITERATIVE_TOLERANCE_FLOOR, spectral_upper_bound};
 pub use lanczos::ShiftInvertLanczos;
 pub use pairs::{Backend, EigenOptions, EigenSolver, Eigenpairs, IterativeStats, SolveStats};
+pub use system::ShiftedSystem;
 
 use crate::error::Result;
 use crate::operator::LaplaceBeltrami;

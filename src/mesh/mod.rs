@@ -86,6 +86,17 @@ impl TriMesh {
         self.faces.len()
     }
 
+    /// The enclosed volume with the faces' winding (negative: the faces point inwards).
+    pub fn signed_volume(&self) -> f64 {
+        self.faces
+            .iter()
+            .map(|f| {
+                let [a, b, c] = f.map(|v| self.positions[v as usize]);
+                dot(a, cross(b, c)) / 6.0
+            })
+            .sum()
+    }
+
     /// Total surface area.
     pub fn area(&self) -> f64 {
         self.faces.iter().map(|f| self.face_area(f)).sum()

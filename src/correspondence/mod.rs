@@ -1,0 +1,713 @@
+//! Stage 7: dense correspondence between two shapes, seeded by matched ADF feature points.
+//!
+//! 1. Each shape ([`Shape::new`], done once for a template matched to many targets): its
+//!    lowest eigenpairs, area-normalised; scale-free descriptors (the ADF at several t and
+//!    the wave kernel signature); its landmarks — ADF maxima at t = 1/4 — with their geodesic
+//!    distances (heat method) and the handedness of their triples.
+//! 2. Landmarks matched ([`landmarks::match_landmarks`]) by ADF signature, distance
+//!    consistency and handedness: left and right are decided explicitly.
+//! 3. A functional map fitted to the descriptors and to heat kernels around the matched
+//!    landmarks (which carry the orientation), commuting with the Laplacians
+//!    ([`fmap::fit`]), refined by ZoomOut to a large basis and turned into point-to-point
+//!    maps in both directions.
+//!
+//! ```
+//! use adf::correspondence::{MatchOptions, Shape, match_shapes};
+//! let a = adf::mesh::icosphere(3);
+//! let mut b = a.clone();
+//! b.positions.iter_mut().for_each(|p| *p = [2.0 * p[0], 2.0 * p[1], 2.0 * p[2]]);
+//! let options = MatchOptions::default();
+//! let hidden = adf::progress::Progress::hidden();
+//! let (sa, sb) = (Shape::new(&a, &options, &hidden).unwrap(), Shape::new(&b, &options, &hidden).unwrap());
+//! let m = match_shapes(&sa, &sb, &options, &hidden).unwrap();
+//! assert_eq!(m.p2p.len(), b.num_vertices());
+//! ```
+
+pub mod descriptors;
+pub mod fmap;
+pub mod landmarks;
+pub mod score;
+
+use crate::eigen::{self, Backend, EigenOptions};
+use crate::error::{Error, Result};
+use crate::geodesic::HeatGeodesics;
+use crate::mesh::{TriMesh, cross, dot, sub};
+use crate::operator::{LaplaceBeltrami, Mass, MassKind};
+use crate::progress::Progress;
+use descriptors::{DescriptorKind, descriptors, diffusion_times};
+use faer::Mat;
+use fmap::Basis;
+use landmarks::{LandmarkMatch, LandmarkSet};
+use serde::Serialize;
+use std::time::Instant;
+
+/// Settings of a match.
+#[derive(Clone, Debug, Serialize)]
+pub struct MatchOptions {
+    /// Pairs of the initial functional map.
+    pub k_fit: usize,
+    /// Pairs ZoomOut grows the map to (each shape's eigenpairs: this many).
+    pub k_max: usize,
+    /// Pairs added per ZoomOut step.
+    pub step: usize,
+    /// Target vertices the intermediate ZoomOut steps are estimated on (all if fewer).
+    pub sample: usize,
+    /// Weight of commutativity with the Laplacians, relative to descriptor preservation.
+    pub mu: f64,
+    /// ADF and WKS descriptors per shape.
+    pub descriptors: usize,
+    /// Landmarks per shape at most (the highest ADF maxima).
+    pub landmarks: usize,
+    /// The ADF's t for landmarks, in units of 1/λ₁.
+    pub landmark_t: f64,
+    /// Eigen backend and its settings.
+    #[serde(skip)]
+    pub backend: Backend,
+    /// Solver options.
+    #[serde(skip)]
+    pub eigen: EigenOptions,
+}
+
+impl Default for MatchOptions {
+    fn default() -> Self {
+        MatchOptions {
+            k_fit: 30,
+            k_max: 100,
+            step: 10,
+            sample: 2000,
+            mu: 0.1,
+            descriptors: 32,
+            landmarks: 12,
+            landmark_t: 0.25,
+            backend: Backend::Cpu,
+            eigen: EigenOptions::default(),
+        }
+    }
+}
+
+impl MatchOptions {
+    fn check(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::InvalidRequest(m));
+        if self.k_fit < 4 {
+            return bad(format!("k_fit must be at least 4, got {}", self.k_fit));
+        }
+        if self.k_max < self.k_fit {
+            return bad(format!(
+                "k_max ({}) must be at least k_fit ({})",
+                self.k_max, self.k_fit
+            ));
+        }
+        if self.descriptors == 0 || !(self.mu >= 0.0) || !(self.landmark_t > 0.0) {
+            return bad("descriptors must be ≥ 1, mu ≥ 0 and landmark_t > 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// One shape's side of a match: computed once, matched against any number of others.
+pub struct Shape {
+    /// The analysed mesh.
+    pub mesh: TriMesh,
+    /// Area-normalised eigenbasis.
+    pub basis: Basis,
+    /// Pointwise descriptors, each column of unit M̂-norm (N × q).
+    pub descriptors: Mat<f64>,
+    /// Landmarks with their signatures, distances and handedness.
+    pub landmarks: LandmarkSet,
+    /// Total area.
+    pub area: f64,
+    /// Seconds: eigenpairs, descriptors, landmarks.
+    pub seconds: [f64; 3],
+}
+
+impl Shape {
+    /// Eigenpairs, descriptors and landmarks of a mesh (a prepared, connected one).
+    pub fn new(mesh: &TriMesh, options: &MatchOptions, progress: &Progress) -> Result<Shape> {
+        options.check()?;
+        let n = mesh.num_vertices();
+        let k = options.k_max.max(options.k_fit) + 1;
+        if n < 3 * k.min(n) || n < 40 {
+            return Err(Error::TooSmall(format!(
+                "{}: {n} vertices are too few to match (a match needs at least {} for {k} eigenpairs)",
+                mesh.name,
+                (3 * k).max(40)
+            )));
+        }
+        let tic = Instant::now();
+        let op = LaplaceBeltrami::new(mesh, MassKind::Lumped)?;
+        let pairs = eigen::solve(&op, k, options.backend, &options.eigen, progress)?;
+        let area = op.area;
+        let Mass::Lumped(mass) = &op.mass else {
+            unreachable!("lumped mass asked for")
+        };
+        let sqrt_area = area.sqrt();
+        let basis = Basis {
+            values: pairs.values.iter().map(|l| l * area).collect(),
+            vectors: Mat::from_fn(n, k, |i, j| pairs.vectors[(i, j)] * sqrt_area),
+            mass: mass.iter().map(|m| m / area).collect(),
+        };
+        let eigen_seconds = tic.elapsed().as_secs_f64();
+        progress.check()?;
+
+        let tic = Instant::now();
+        let adf = descriptors(
+            &pairs.values,
+            pairs.vectors.as_ref(),
+            area,
+            DescriptorKind::Adf,
+            options.descriptors,
+        )?;
+        let wks = descriptors(
+            &pairs.values,
+            pairs.vectors.as_ref(),
+            area,
+            DescriptorKind::Wks,
+            options.descriptors,
+        )?;
+        let q = adf.ncols() + wks.ncols();
+        let mut all = Mat::<f64>::zeros(n, q);
+        all.as_mut()
+            .subcols_mut(0, adf.ncols())
+            .copy_from(adf.as_ref());
+        all.as_mut()
+            .subcols_mut(adf.ncols(), wks.ncols())
+            .copy_from(wks.as_ref());
+        for j in 0..q {
+            let norm = (0..n)
+                .map(|i| basis.mass[i] * all[(i, j)] * all[(i, j)])
+                .sum::<f64>()
+                .sqrt();
+            if norm > 0.0 {
+                all.col_mut(j).iter_mut().for_each(|x| *x /= norm);
+            }
+        }
+        let descriptor_seconds = tic.elapsed().as_secs_f64();
+        progress.check()?;
+
+        let tic = Instant::now();
+        let landmarks = landmark_set(mesh, &pairs.values, &basis, &adf, area, options)?;
+        let landmark_seconds = tic.elapsed().as_secs_f64();
+        Ok(Shape {
+            mesh: mesh.clone(),
+            basis,
+            descriptors: all,
+            landmarks,
+            area,
+            seconds: [eigen_seconds, descriptor_seconds, landmark_seconds],
+        })
+    }
+}
+
+/// ADF maxima at `landmark_t` (the highest `options.landmarks`), their ADF signatures over
+/// the descriptor times, geodesic distances and handedness.
+fn landmark_set(
+    mesh: &TriMesh,
+    values: &[f64],
+    basis: &Basis,
+    adf: &Mat<f64>,
+    area: f64,
+    options: &MatchOptions,
+) -> Result<LandmarkSet> {
+    let n = mesh.num_vertices();
+    let l1 = values[1];
+    let field: Vec<f64> = (0..n)
+        .map(|v| {
+            (1..values.len())
+                .map(|i| {
+                    let phi = basis.vectors[(v, i)];
+                    (-options.landmark_t * values[i] / l1).exp() * phi * phi
+                })
+                .sum()
+        })
+        .collect();
+    // Candidates: the highest maxima; then non-maximum suppression by geodesic distance, so
+    // a plateau broken into several maxima (common on irregular triangulations) yields one
+    // landmark. The radius is half the ADF's own smoothing length √(t/λ₁), ÷ √area:
+    // maxima closer than that are one feature at this scale.
+    let mut candidates = crate::field::feature_points(mesh, &field);
+    candidates.sort_by(|&a, &b| field[b as usize].total_cmp(&field[a as usize]));
+    candidates.truncate(3 * options.landmarks);
+    if candidates.is_empty() {
+        return Err(Error::InvalidMesh {
+            context: mesh.name.clone(),
+            message: "the ADF has no maximum: not a surface to match".into(),
+        });
+    }
+    let geodesics = HeatGeodesics::new(mesh)?;
+    let candidate_fields = geodesics.distances_from_each(&candidates)?;
+    let scale = area.sqrt();
+    let radius = 0.5 * (options.landmark_t / basis.values[1]).sqrt();
+    let mut kept: Vec<usize> = Vec::new();
+    for (c, &candidate) in candidates.iter().enumerate() {
+        let v = candidate as usize;
+        if kept
+            .iter()
+            .all(|&k| candidate_fields[(v, k)] / scale >= radius)
+        {
+            kept.push(c);
+        }
+        if kept.len() == options.landmarks {
+            break;
+        }
+    }
+    let maxima: Vec<u32> = kept.iter().map(|&c| candidates[c]).collect();
+    let fields = Mat::from_fn(n, kept.len(), |i, j| candidate_fields[(i, kept[j])]);
+    let signatures = maxima
+        .iter()
+        .map(|&v| {
+            (0..adf.ncols())
+                .map(|d| adf[(v as usize, d)].max(1e-300).ln())
+                .collect()
+        })
+        .collect();
+    let m = maxima.len();
+    let distances = (0..m)
+        .map(|a| {
+            (0..m)
+                .map(|b| {
+                    0.5 * (fields[(maxima[a] as usize, b)] + fields[(maxima[b] as usize, a)])
+                        / scale
+                })
+                .collect()
+        })
+        .collect();
+    let outward = if mesh.signed_volume() < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
+    let mut sense = vec![vec![vec![0.0; m]; m]; m];
+    for a in 0..m {
+        for b in a + 1..m {
+            for c in b + 1..m {
+                let o = triple_orientation(mesh, &fields, [a, b, c], outward);
+                // Antisymmetric in the order of the three.
+                for (p, sign) in [
+                    ([a, b, c], 1.0),
+                    ([b, c, a], 1.0),
+                    ([c, a, b], 1.0),
+                    ([b, a, c], -1.0),
+                    ([a, c, b], -1.0),
+                    ([c, b, a], -1.0),
+                ] {
+                    sense[p[0]][p[1]][p[2]] = sign * o;
+                }
+            }
+        }
+    }
+    Ok(LandmarkSet {
+        vertices: maxima,
+        signatures,
+        distances,
+        sense,
+    })
+}
+
+/// The handedness of three landmarks seen from their geodesic centre x (the vertex nearest
+/// to all three: least largest distance): the signed area, about x's outward normal, of
+/// the triangle of unit tangent directions from x towards a, b, c — positive when they turn
+/// counter-clockwise, up to ~1.3 when evenly spread, near 0 when two directions coincide.
+/// From the centre the three are far apart in angle even when, seen from one of them (a
+/// paw), both others lie up the same limb.
+fn triple_orientation(mesh: &TriMesh, fields: &Mat<f64>, t: [usize; 3], outward: f64) -> f64 {
+    let n = mesh.num_vertices();
+    let centre = (0..n)
+        .min_by(|&u, &v| {
+            let m = |x: usize| t.iter().map(|&j| fields[(x, j)]).fold(0.0, f64::max);
+            m(u).total_cmp(&m(v)).then(u.cmp(&v))
+        })
+        .unwrap_or(0) as u32;
+    let (normal, faces) = vertex_frame(mesh, centre, outward);
+    let u = t.map(|j| direction_towards(mesh, &faces, fields.col(j), normal));
+    dot(normal, cross(sub(u[1], u[0]), sub(u[2], u[0])))
+}
+
+/// A vertex's outward unit normal (area-weighted) and the faces around it.
+fn vertex_frame(mesh: &TriMesh, v: u32, outward: f64) -> ([f64; 3], Vec<[u32; 3]>) {
+    let faces: Vec<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .filter(|f| f.contains(&v))
+        .copied()
+        .collect();
+    let mut n = [0.0; 3];
+    for f in &faces {
+        let p = f.map(|i| mesh.positions[i as usize]);
+        let c = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+        for d in 0..3 {
+            n[d] += outward * c[d];
+        }
+    }
+    (unit(n), faces)
+}
+
+/// The unit tangent direction at a vertex towards the source of a distance field: minus the
+/// area-weighted mean gradient of the field over the vertex's faces, in its tangent plane.
+fn direction_towards(
+    mesh: &TriMesh,
+    faces: &[[u32; 3]],
+    distance: faer::ColRef<'_, f64>,
+    normal: [f64; 3],
+) -> [f64; 3] {
+    let mut g = [0.0; 3];
+    for f in faces {
+        let p = f.map(|i| mesh.positions[i as usize]);
+        let nf = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+        // Σ u_i (N × e_i) with e_i opposite corner i: the gradient times twice the area,
+        // which is the area weighting.
+        let nu = unit(nf);
+        let edges = [sub(p[2], p[1]), sub(p[0], p[2]), sub(p[1], p[0])];
+        for i in 0..3 {
+            let r = cross(nu, edges[i]);
+            let u = distance[f[i] as usize];
+            for d in 0..3 {
+                g[d] -= u * r[d];
+            }
+        }
+    }
+    let along = dot(g, normal);
+    unit([0, 1, 2].map(|d| g[d] - along * normal[d]))
+}
+
+fn unit(v: [f64; 3]) -> [f64; 3] {
+    let n = dot(v, v).sqrt();
+    if n > 0.0 { v.map(|x| x / n) } else { [0.0; 3] }
+}
+
+/// A dense correspondence and how it was found.
+pub struct Match {
+    /// Target vertex → source vertex (the prepared meshes' numbering).
+    pub p2p: Vec<u32>,
+    /// Source vertex → target vertex.
+    pub p2p_reverse: Vec<u32>,
+    /// The functional map, target coefficients = C · source coefficients (k_max × k_max, in the
+    /// area-normalised bases).
+    pub fmap: Mat<f64>,
+    /// What the summary reports.
+    pub details: MatchDetails,
+}
+
+/// The summary of a match.
+#[derive(Clone, Debug, Serialize)]
+pub struct MatchDetails {
+    /// Vertices of the source and target.
+    pub vertices: [usize; 2],
+    /// Pairs of the initial and the final functional map.
+    pub k: [usize; 2],
+    /// The matched landmarks and the orientation decision (None: too few matched; the map
+    /// then rests on the descriptors alone and left/right is not decided).
+    pub landmarks: Option<LandmarkMatch>,
+    /// The isometry defect of each candidate landmark assignment's coarse map (the least was
+    /// refined; one entry, for the descriptors alone, when no landmarks matched).
+    pub candidates: Vec<f64>,
+    /// Landmarks found on each shape.
+    pub landmarks_found: [usize; 2],
+    /// `‖C A − B‖ / ‖B‖` of the initial map on the descriptors it was fitted to.
+    pub descriptor_residual: f64,
+    /// `‖C Λ_s − Λ_t C‖ / ‖Λ_t‖` of the final map (0: an exact isometry).
+    pub commutativity: f64,
+    /// Seconds: the fit and ZoomOut with the point maps.
+    pub seconds: MatchSeconds,
+    /// The settings.
+    pub options: MatchOptions,
+}
+
+/// Where a match's time went.
+#[derive(Clone, Debug, Serialize, Default)]
+pub struct MatchSeconds {
+    /// Landmark matching.
+    pub landmarks: f64,
+    /// The initial functional map.
+    pub fit: f64,
+    /// ZoomOut and both point-to-point maps.
+    pub refine: f64,
+}
+
+/// Landmark assignments tried as seeds of the map.
+const CANDIDATES: usize = 6;
+/// The coarse ZoomOut that compares them: target vertices sampled and pairs per step (it goes
+/// to twice the initial map's pairs).
+const COARSE_SAMPLE: usize = 1000;
+const COARSE_STEP: usize = 10;
+
+/// How far a functional map is from an isometry's: `‖CᵀC − I‖ + ‖CΛ_s − Λ_tC‖/‖Λ_t‖`
+/// (an isometry's map is orthonormal and commutes with the Laplacians), both relative.
+fn isometry_defect(c: &Mat<f64>, source_values: &[f64], target_values: &[f64]) -> f64 {
+    let k = c.nrows();
+    let ctc = c.transpose() * c;
+    let identity = Mat::<f64>::identity(k, k);
+    let orthogonality = (&ctc - &identity).norm_l2() / (k as f64).sqrt();
+    let (ls, lt) = (&source_values[..k], &target_values[..k]);
+    let diff = Mat::from_fn(k, k, |i, j| c[(i, j)] * (ls[j] - lt[i]));
+    let scale = lt.iter().map(|x| x * x).sum::<f64>().sqrt();
+    orthogonality + diff.norm_l2() / scale.max(1e-300)
+}
+
+/// Heat kernels about a landmark at these times (units of 1/λ₁): functions that tell the
+/// landmarks apart, and with them left from right. From the landmarks' own scale (t = 1/4)
+/// down, so a limb's end is pinned and not only its side of the body (broader kernels, at
+/// 1/4 to 1, left the lower front legs of a lion pose 20% wrong).
+const LANDMARK_TIMES: [f64; 3] = [0.05, 0.1, 0.25];
+
+/// Matches two prepared shapes: target → source and source → target maps.
+pub fn match_shapes(
+    source: &Shape,
+    target: &Shape,
+    options: &MatchOptions,
+    progress: &Progress,
+) -> Result<Match> {
+    options.check()?;
+    let tic = Instant::now();
+    let candidates =
+        landmarks::candidate_assignments(&source.landmarks, &target.landmarks, CANDIDATES);
+    let landmark_seconds = tic.elapsed().as_secs_f64();
+    progress.check()?;
+
+    // Each candidate assignment seeds a map; the one closest to an isometry after a coarse
+    // ZoomOut is refined (a wrong assignment, such as a lion's paws turned front to back,
+    // scores well on landmarks alone but gives a map far from orthonormal).
+    let tic = Instant::now();
+    let k = options.k_fit.min(source.basis.k()).min(target.basis.k());
+    let a0 = source.basis.project(source.descriptors.as_ref(), k);
+    let b0 = target.basis.project(target.descriptors.as_ref(), k);
+    let fit_with = |assignment: Option<&[(usize, usize)]>| {
+        let (mut a, mut b) = (a0.clone(), b0.clone());
+        if let Some(pairs) = assignment {
+            let (la, lb) = landmark_coefficients(source, target, pairs, k);
+            a = stack_columns(&a, &la);
+            b = stack_columns(&b, &lb);
+        }
+        let c = fmap::fit(
+            a.as_ref(),
+            b.as_ref(),
+            &source.basis.values[..k],
+            &target.basis.values[..k],
+            options.mu,
+        );
+        let residual = (&(&c * &a) - &b).norm_l2() / b.norm_l2().max(1e-300);
+        (c, residual)
+    };
+    let coarse_sample = sample_vertices(&target.mesh, COARSE_SAMPLE);
+    let coarse_k = (2 * k).min(options.k_max);
+    let mut tried = Vec::new();
+    let mut best: Option<(f64, Mat<f64>, f64, Option<usize>)> = None;
+    let options_tried: Vec<Option<usize>> = if candidates.is_empty() {
+        vec![None]
+    } else {
+        (0..candidates.len()).map(Some).collect()
+    };
+    for which in options_tried {
+        let (c0, residual) = fit_with(which.map(|w| candidates[w].1.as_slice()));
+        let c = fmap::zoomout_coarse(
+            c0.as_ref(),
+            &source.basis,
+            &target.basis,
+            coarse_k,
+            COARSE_STEP,
+            coarse_sample.as_deref(),
+        );
+        let energy = isometry_defect(&c, &source.basis.values, &target.basis.values);
+        tried.push(energy);
+        if best.as_ref().is_none_or(|b| energy < b.0) {
+            best = Some((energy, c0, residual, which));
+        }
+        progress.check()?;
+    }
+    let (_, c0, descriptor_residual, chosen) = best.expect("at least one map is tried");
+    let landmarks = chosen.map(|w| {
+        LandmarkMatch::new(
+            &source.landmarks,
+            &target.landmarks,
+            candidates[w].0,
+            candidates[w].1.clone(),
+        )
+    });
+    let fit_seconds = tic.elapsed().as_secs_f64();
+
+    let tic = Instant::now();
+    let sample = sample_vertices(&target.mesh, options.sample);
+    let (c, p2p) = fmap::zoomout(
+        c0.as_ref(),
+        &source.basis,
+        &target.basis,
+        options.k_max,
+        options.step,
+        sample.as_deref(),
+    );
+    // The reverse map from the same functional map: source coefficients = Cᵀ · target's.
+    let ct = c.transpose().to_owned();
+    let p2p_reverse = fmap::p2p_from_fmap(ct.as_ref(), &target.basis, &source.basis, None);
+    let refine_seconds = tic.elapsed().as_secs_f64();
+    let kk = c.nrows();
+    let commutativity = {
+        let (ls, lt) = (&source.basis.values[..kk], &target.basis.values[..kk]);
+        let diff = Mat::from_fn(kk, kk, |i, j| c[(i, j)] * (ls[j] - lt[i]));
+        let scale = lt.iter().map(|x| x * x).sum::<f64>().sqrt();
+        diff.norm_l2() / scale.max(1e-300)
+    };
+    Ok(Match {
+        p2p,
+        p2p_reverse,
+        fmap: c,
+        details: MatchDetails {
+            vertices: [source.basis.n(), target.basis.n()],
+            k: [k, kk],
+            landmarks,
+            candidates: tried,
+            landmarks_found: [
+                source.landmarks.vertices.len(),
+                target.landmarks.vertices.len(),
+            ],
+            descriptor_residual,
+            commutativity,
+            seconds: MatchSeconds {
+                landmarks: landmark_seconds,
+                fit: fit_seconds,
+                refine: refine_seconds,
+            },
+            options: options.clone(),
+        },
+    })
+}
+
+/// Coefficients (k × pairs·times) of heat kernels about each matched landmark on both shapes,
+/// each column of unit norm: `e^{−tλ_i/λ₁} φ_i(l)`.
+fn landmark_coefficients(
+    source: &Shape,
+    target: &Shape,
+    pairs: &[(usize, usize)],
+    k: usize,
+) -> (Mat<f64>, Mat<f64>) {
+    let nt = LANDMARK_TIMES.len();
+    let columns = pairs.len() * nt;
+    let coefficients = |shape: &Shape, vertex: &dyn Fn(usize) -> u32| {
+        let values = &shape.basis.values;
+        let mut out = Mat::<f64>::zeros(k, columns);
+        for p in 0..pairs.len() {
+            let v = vertex(p) as usize;
+            for (ti, &t) in LANDMARK_TIMES.iter().enumerate() {
+                let col = p * nt + ti;
+                for i in 0..k {
+                    out[(i, col)] =
+                        (-t * values[i] / values[1]).exp() * shape.basis.vectors[(v, i)];
+                }
+                let norm = out.col(col).norm_l2();
+                if norm > 0.0 {
+                    out.col_mut(col).iter_mut().for_each(|x| *x /= norm);
+                }
+            }
+        }
+        out
+    };
+    (
+        coefficients(source, &|p| source.landmarks.vertices[pairs[p].0]),
+        coefficients(target, &|p| target.landmarks.vertices[pairs[p].1]),
+    )
+}
+
+fn stack_columns(a: &Mat<f64>, b: &Mat<f64>) -> Mat<f64> {
+    let mut out = Mat::<f64>::zeros(a.nrows(), a.ncols() + b.ncols());
+    out.as_mut().subcols_mut(0, a.ncols()).copy_from(a.as_ref());
+    out.as_mut()
+        .subcols_mut(a.ncols(), b.ncols())
+        .copy_from(b.as_ref());
+    out
+}
+
+/// `count` of a mesh's vertices spread evenly over it (farthest-point sampling in space from
+/// the vertex farthest from the centroid), so the sample does not depend on the vertex
+/// numbering, placement or scale (None: all of them).
+fn sample_vertices(mesh: &TriMesh, count: usize) -> Option<Vec<u32>> {
+    let p = &mesh.positions;
+    let n = p.len();
+    if count == 0 || count >= n {
+        return None;
+    }
+    let centre = [0, 1, 2].map(|d| p.iter().map(|x| x[d]).sum::<f64>() / n as f64);
+    let far = |q: [f64; 3]| {
+        move |x: &[f64; 3]| {
+            let d = sub(*x, q);
+            dot(d, d)
+        }
+    };
+    let first = (0..n)
+        .max_by(|&a, &b| {
+            far(centre)(&p[a])
+                .total_cmp(&far(centre)(&p[b]))
+                .then(b.cmp(&a))
+        })
+        .unwrap();
+    let mut nearest: Vec<f64> = p.iter().map(far(p[first])).collect();
+    let mut out = vec![first as u32];
+    while out.len() < count {
+        let next = (0..n)
+            .max_by(|&a, &b| nearest[a].total_cmp(&nearest[b]).then(b.cmp(&a)))
+            .unwrap();
+        out.push(next as u32);
+        let d = far(p[next]);
+        for (v, x) in p.iter().enumerate() {
+            nearest[v] = nearest[v].min(d(x));
+        }
+    }
+    out.sort_unstable();
+    Some(out)
+}
+
+/// The descriptor times of a shape's spectrum (units of 1/λ₁), for reports.
+pub fn descriptor_times(values: &[f64], count: usize) -> Vec<f64> {
+    diffusion_times(values, count)
+}
+
+/// For each input vertex, its first vertex in the prepared mesh (None: dropped).
+pub fn input_to_prepared(p: &crate::mesh::Prepared) -> Vec<Option<u32>> {
+    let mut out = vec![None; p.input_vertices];
+    for (v, &o) in p.vertex_origin.iter().enumerate() {
+        if out[o as usize].is_none() {
+            out[o as usize] = Some(v as u32);
+        }
+    }
+    out
+}
+
+/// A map between prepared meshes (`map[j]`: the `from` mesh's vertex for the `to` mesh's
+/// vertex j) in the input files' numbering: entry j is the `from` input vertex matched to the
+/// `to` input vertex j, −1 for an input vertex the preparation dropped.
+pub fn map_to_input(
+    map: &[u32],
+    from: &crate::mesh::Prepared,
+    to: &crate::mesh::Prepared,
+) -> Vec<i64> {
+    input_to_prepared(to)
+        .iter()
+        .map(|v| v.map_or(-1, |v| from.vertex_origin[map[v as usize] as usize] as i64))
+        .collect()
+}
+
+/// A map in the input files' numbering (entries −1 or input vertices of the source) in the
+/// prepared meshes' numbering: −1 where the source or target vertex was dropped.
+pub fn map_from_input(
+    map: &[i64],
+    source: &crate::mesh::Prepared,
+    target: &crate::mesh::Prepared,
+) -> Result<Vec<i64>> {
+    if map.len() != target.input_vertices {
+        return Err(Error::InvalidRequest(format!(
+            "the map has {} entries but the target has {} vertices",
+            map.len(),
+            target.input_vertices
+        )));
+    }
+    let to_source = input_to_prepared(source);
+    Ok(target
+        .vertex_origin
+        .iter()
+        .map(|&o| {
+            let s = map[o as usize];
+            if s < 0 || s as usize >= to_source.len() {
+                -1
+            } else {
+                to_source[s as usize].map_or(-1, |v| v as i64)
+            }
+        })
+        .collect())
+}
