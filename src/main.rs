@@ -107,14 +107,75 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
-    /// Score a segmentation against reference segmentations (Rand index, Hamming, GCE, LCE).
+    /// Score a segmentation against reference segmentations (Rand index, Hamming, GCE, LCE),
+    /// or a map between shapes against ground truth (geodesic error ÷ √area, the Princeton
+    /// curve, symmetric flips).
     Evaluate {
         /// Our labels (.seg).
+        #[arg(long, required_unless_present = "map", conflicts_with = "map")]
+        seg: Option<PathBuf>,
+        /// A map (int64 .npy, entry j = the source vertex matched to target vertex j).
+        #[arg(long, requires = "source")]
+        map: Option<PathBuf>,
+        /// The map's source mesh (geodesic errors are measured on it).
         #[arg(long)]
-        seg: PathBuf,
-        /// Reference .seg files, or folders of them (averaged).
-        #[arg(long, required = true, num_args = 1..)]
+        source: Option<PathBuf>,
+        /// With --seg: reference .seg files, or folders of them (averaged). With --map: the
+        /// true map (int64 .npy; the identity when omitted).
+        #[arg(long, num_args = 1..)]
         truth: Vec<PathBuf>,
+        #[command(flatten)]
+        solver: SolverArgs,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Dense correspondence: for every target vertex, the source vertex it matches, from
+    /// ADF feature points matched between the shapes and a refined functional map.
+    Match {
+        /// The source (template) mesh.
+        source: PathBuf,
+        /// Target meshes (several: the source's side is computed once; use --out-dir).
+        #[arg(required = true, num_args = 1..)]
+        targets: Vec<PathBuf>,
+        /// The map: int64 .npy of length N_target, entry j = source vertex of target vertex j
+        /// (−1: a target vertex left out of the analysis).
+        #[arg(long, conflicts_with = "out_dir")]
+        out: Option<PathBuf>,
+        /// One target: the functional map (k × k f64 .npy, target coefficients = C · source's).
+        #[arg(long, conflicts_with = "out_dir")]
+        fmap: Option<PathBuf>,
+        /// One target: the reverse map (source vertex → target vertex) as int64 .npy.
+        #[arg(long, conflicts_with = "out_dir")]
+        reverse_out: Option<PathBuf>,
+        /// Several targets: DIR/<target>.npy, <target>.reverse.npy and <target>.fmap.npy.
+        #[arg(long)]
+        out_dir: Option<PathBuf>,
+        /// Pairs of the initial functional map.
+        #[arg(long, default_value_t = adf::correspondence::MatchOptions::default().k_fit)]
+        k_fit: usize,
+        /// Pairs the map is refined up to (ZoomOut).
+        #[arg(long, default_value_t = adf::correspondence::MatchOptions::default().k_max)]
+        k_max: usize,
+        #[command(flatten)]
+        solver: SolverArgs,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Geodesic distances from one or more vertices (heat method), as .npy.
+    Geodesic {
+        /// Mesh file (.obj, .off, .ply).
+        mesh: PathBuf,
+        /// Source vertex (the file's numbering); repeat for several.
+        #[arg(long = "from", required = true, num_args = 1)]
+        from: Vec<usize>,
+        /// One column per source (N × S) instead of the distance to the nearest source (N).
+        #[arg(long)]
+        each: bool,
+        /// Output .npy (f64; NaN for a vertex left out of the analysis).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        solver: SolverArgs,
         #[command(flatten)]
         common: Common,
     },
@@ -287,7 +348,71 @@ fn run(cli: Cli) -> Result<()> {
             &solver,
             &common,
         ),
-        Command::Evaluate { seg, truth, common } => cli::evaluate::run(&seg, &truth, &common),
+        Command::Evaluate {
+            seg,
+            map,
+            source,
+            truth,
+            solver,
+            common,
+        } => match (seg, map) {
+            (Some(seg), _) => {
+                if truth.is_empty() {
+                    return Err(adf::error::Error::InvalidRequest(
+                        "--seg needs --truth FILE_OR_DIR".into(),
+                    ));
+                }
+                cli::evaluate::run(&seg, &truth, &common)
+            }
+            (None, Some(map)) => {
+                if truth.len() > 1 {
+                    return Err(adf::error::Error::InvalidRequest(
+                        "--map takes one --truth map".into(),
+                    ));
+                }
+                let source = source.expect("clap requires --source with --map");
+                cli::correspond::run_evaluate_map(
+                    &map,
+                    truth.first().map(|t| t.as_path()),
+                    &source,
+                    &solver,
+                    &common,
+                )
+            }
+            (None, None) => unreachable!("clap requires --seg or --map"),
+        },
+        Command::Match {
+            source,
+            targets,
+            out,
+            fmap,
+            reverse_out,
+            out_dir,
+            k_fit,
+            k_max,
+            solver,
+            common,
+        } => cli::correspond::run_match(
+            &source,
+            &targets,
+            &cli::correspond::MatchOutputs {
+                out: out.as_deref(),
+                out_dir: out_dir.as_deref(),
+                fmap: fmap.as_deref(),
+                reverse_out: reverse_out.as_deref(),
+            },
+            &cli::correspond::MatchArgs { k_fit, k_max },
+            &solver,
+            &common,
+        ),
+        Command::Geodesic {
+            mesh,
+            from,
+            each,
+            out,
+            solver,
+            common,
+        } => cli::correspond::run_geodesic(&mesh, &from, each, out.as_deref(), &solver, &common),
         Command::Batch {
             meshes,
             list,

@@ -3,6 +3,7 @@
 
 pub mod args;
 pub mod batch;
+pub mod correspond;
 pub mod demo;
 pub mod eigen;
 pub mod evaluate;

@@ -1,0 +1,301 @@
+//! Correspondence between shapes on real assets: `adf match` against ground truth (the lion
+//! poses of ../shared/matching), robustness to rigid motion, scale and renumbering, the
+//! scorer's own invariants, geodesics against exact answers, and errors for bad input.
+
+use adf::correspondence::score::{mirror_map, score_map};
+use adf::correspondence::{MatchOptions, Shape, match_shapes};
+use adf::geodesic::HeatGeodesics;
+use adf::mesh::{Components, TriMesh};
+use adf::progress::Progress;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn shared(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared")
+        .join(rel)
+}
+
+fn load(rel: &str) -> TriMesh {
+    adf::mesh::load(shared(rel))
+        .unwrap()
+        .prepare(Components::Largest, false)
+        .unwrap()
+        .mesh
+}
+
+fn truth(rel: &str) -> Vec<i64> {
+    adf::output::read_npy_indices(&shared(rel)).unwrap()
+}
+
+/// Matches target to source and scores the map against `truth` (None: identity).
+fn error_of(source: &TriMesh, target: &TriMesh, truth: Option<&[i64]>) -> (f64, Option<f64>) {
+    let options = MatchOptions::default();
+    let hidden = Progress::hidden();
+    let s = Shape::new(source, &options, &hidden).unwrap();
+    let t = Shape::new(target, &options, &hidden).unwrap();
+    let m = match_shapes(&s, &t, &options, &hidden).unwrap();
+    assert_eq!(m.p2p.len(), target.num_vertices());
+    assert_eq!(m.p2p_reverse.len(), source.num_vertices());
+    let map: Vec<i64> = m.p2p.iter().map(|&v| v as i64).collect();
+    let score = score_map(source, &map, truth).unwrap();
+    (score.mean_error, score.flips)
+}
+
+/// The same triangulation in another pose (ground truth: the identity) and the same pose
+/// remeshed and renumbered: errors (÷ √area) measured 0.0040 and 0.0125; no symmetric flip.
+#[test]
+fn lion_poses_match_their_ground_truth() {
+    let source = load("meshes/poses/lion/lion_ref.obj");
+    let (same, flips) = error_of(&source, &load("meshes/poses/lion/lion_pose03.obj"), None);
+    assert!(same < 0.01, "same triangulation: mean error {same}");
+    assert!(flips.unwrap() < 0.05, "flips {flips:?}");
+    let gt = truth("matching/lion_remeshed/lion_pose03_remeshed.gt.npy");
+    let (remeshed, flips) = error_of(
+        &source,
+        &load("matching/lion_remeshed/lion_pose03_remeshed.obj"),
+        Some(&gt),
+    );
+    assert!(remeshed < 0.025, "remeshed: mean error {remeshed}");
+    assert!(flips.unwrap() < 0.05, "flips {flips:?}");
+}
+
+/// A rotated, ×100 scaled and renumbered target gives the same error within 0.002.
+#[test]
+fn a_moved_scaled_renumbered_target_matches_as_well() {
+    let source = load("meshes/poses/lion/lion_ref.obj");
+    let target = load("meshes/poses/lion/lion_pose05.obj");
+    let (base, _) = error_of(&source, &target, None);
+    // Rotation about a tilted axis, ×100, and a shift.
+    let (c, s) = (0.6f64.cos(), 0.6f64.sin());
+    let n = target.num_vertices();
+    // A renumbering: vertex i of the target becomes vertex order[i] of the moved copy.
+    let order: Vec<usize> = (0..n).map(|i| (i * 7919) % n).collect();
+    assert_eq!(gcd(7919, n), 1);
+    let mut positions = vec![[0.0; 3]; n];
+    for (i, p) in target.positions.iter().enumerate() {
+        let r = [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]];
+        let r = [r[0], c * r[1] - s * r[2], s * r[1] + c * r[2]];
+        positions[order[i]] = [100.0 * r[0] + 3.0, 100.0 * r[1] - 7.0, 100.0 * r[2] + 1.0];
+    }
+    let faces = target
+        .faces
+        .iter()
+        .map(|f| f.map(|v| order[v as usize] as u32))
+        .collect();
+    let moved = TriMesh::new(positions, faces, "moved").unwrap();
+    // Truth for the moved copy: its vertex order[i] is the source's vertex i.
+    let mut gt = vec![0i64; n];
+    for (i, &o) in order.iter().enumerate() {
+        gt[o] = i as i64;
+    }
+    let (after, _) = error_of(&source, &moved, Some(&gt));
+    eprintln!("mean error {base:.5} before, {after:.5} after moving, scaling and renumbering");
+    assert!(
+        (after - base).abs() <= 0.002,
+        "error {base} before, {after} after moving, scaling and renumbering"
+    );
+}
+
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 { a } else { gcd(b, a % b) }
+}
+
+/// The scorer: the identity scores 0 with no flips; the lion's mirror map (its left–right
+/// reflection, found from its own geometry) scores as flips almost everywhere off the plane.
+#[test]
+fn the_identity_scores_zero_and_the_mirror_scores_as_flips() {
+    let lion = load("meshes/poses/lion/lion_ref.obj");
+    let identity: Vec<i64> = (0..lion.num_vertices() as i64).collect();
+    let s = score_map(&lion, &identity, None).unwrap();
+    assert_eq!(s.mean_error, 0.0);
+    assert_eq!(s.flips, Some(0.0));
+    assert_eq!(s.within[0].1, 1.0);
+    let (mirror, misfit) = mirror_map(&lion).expect("the lion is left-right symmetric");
+    assert!(misfit < 0.01, "mirror misfit {misfit}");
+    let mirrored: Vec<i64> = mirror.iter().map(|&v| v as i64).collect();
+    let m = score_map(&lion, &mirrored, None).unwrap();
+    assert!(
+        m.flips.unwrap() > 0.8,
+        "flips of the mirror map: {:?}",
+        m.flips
+    );
+    assert!(
+        m.mean_error > 0.05,
+        "the mirror map's error {}",
+        m.mean_error
+    );
+    // Bad maps are refused with the entry named.
+    let mut bad = identity.clone();
+    bad[3] = lion.num_vertices() as i64;
+    let e = score_map(&lion, &bad, None).unwrap_err().to_string();
+    assert!(e.contains("entry 3"), "{e}");
+}
+
+/// Geodesics on a real, sliver-filled mesh behave as a metric: each source's distance to
+/// itself is 0, distances are symmetric to the method's accuracy (2% of √area), and the
+/// triangle inequality holds on the sources' triples.
+#[test]
+fn geodesics_are_symmetric_and_metric_on_a_deformed_pose() {
+    let mesh = load("meshes/poses/lion/lion_pose03.obj");
+    let g = HeatGeodesics::new(&mesh).unwrap();
+    assert!(
+        g.flips() > 0,
+        "this pose's sliver triangles need intrinsic flips"
+    );
+    let sources = [4682u32, 4147, 4937, 1336, 1821];
+    let d = g.distances_from_each(&sources).unwrap();
+    let scale = mesh.area().sqrt();
+    for (i, &a) in sources.iter().enumerate() {
+        assert_eq!(d[(a as usize, i)], 0.0);
+        for (j, &b) in sources.iter().enumerate() {
+            let (ab, ba) = (d[(b as usize, i)], d[(a as usize, j)]);
+            assert!((ab - ba).abs() < 0.02 * scale, "{a}–{b}: {ab} vs {ba}");
+            for &c in &sources {
+                assert!(
+                    d[(c as usize, i)] <= ab + d[(c as usize, j)] + 0.02 * scale,
+                    "triangle inequality {a} {b} {c}"
+                );
+            }
+        }
+    }
+}
+
+/// Meshes too small to match get an error naming the problem, never a panic.
+#[test]
+fn degenerate_meshes_are_refused() {
+    let options = MatchOptions::default();
+    let hidden = Progress::hidden();
+    let tri = TriMesh::new(
+        vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        vec![[0, 1, 2]],
+        "one triangle",
+    )
+    .unwrap();
+    let e = Shape::new(&tri, &options, &hidden)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("too few"), "{e}");
+    let small = adf::mesh::icosphere(1);
+    let e = Shape::new(&small, &options, &hidden)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("too few"), "{e}");
+}
+
+fn adf_bin() -> &'static str {
+    env!("CARGO_BIN_EXE_adf")
+}
+
+/// `adf match SOURCE TARGET --out MAP.npy` in exactly that form: an int64 map of the
+/// target's length into the source; `adf evaluate` scores it; bad inputs exit 3 or 4 with
+/// the file named.
+#[test]
+fn the_command_line_matches_and_scores() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("map.npy");
+    let source = shared("meshes/poses/lion/lion_ref.obj");
+    let target = shared("matching/lion_remeshed/lion_pose03_remeshed.obj");
+    let out = Command::new(adf_bin())
+        .arg("match")
+        .arg(&source)
+        .arg(&target)
+        .arg("--out")
+        .arg(&map)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m = adf::output::read_npy_indices(&map).unwrap();
+    assert_eq!(m.len(), 7325);
+    assert!(m.iter().all(|&v| (0..5000).contains(&v)));
+    let out = Command::new(adf_bin())
+        .args(["evaluate", "--json", "--quiet", "--map"])
+        .arg(&map)
+        .arg("--source")
+        .arg(&source)
+        .arg("--truth")
+        .arg(shared("matching/lion_remeshed/lion_pose03_remeshed.gt.npy"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["score"]["mean_error"].as_f64().unwrap() < 0.025, "{v}");
+    // A file that is no mesh, and a missing one.
+    let junk = dir.path().join("junk.obj");
+    std::fs::write(&junk, "this is not a mesh\n").unwrap();
+    for bad in [junk.clone(), dir.path().join("missing.obj")] {
+        let out = Command::new(adf_bin())
+            .arg("match")
+            .arg(&source)
+            .arg(&bad)
+            .arg("--out")
+            .arg(dir.path().join("x.npy"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(3), "{stderr}");
+        assert!(
+            stderr.contains(bad.file_name().unwrap().to_str().unwrap()),
+            "{stderr}"
+        );
+    }
+    // The map is never written over an input.
+    let out = Command::new(adf_bin())
+        .arg("match")
+        .arg(&source)
+        .arg(&target)
+        .arg("--out")
+        .arg(&source)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(4));
+}
+
+/// `adf geodesic` writes distances in the file's numbering and refuses a vertex that does
+/// not exist.
+#[test]
+fn the_command_line_computes_geodesics() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_path = dir.path().join("d.npy");
+    let sphere = dir.path().join("sphere.obj");
+    adf::output::write_obj(&sphere, &adf::mesh::icosphere(4)).unwrap();
+    let out = Command::new(adf_bin())
+        .arg("geodesic")
+        .arg(&sphere)
+        .args(["--from", "0", "--quiet", "--out"])
+        .arg(&out_path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (shape, d) = adf::output::read_npy(&out_path).unwrap();
+    assert_eq!(shape, vec![2562]);
+    let far = d.iter().cloned().fold(0.0, f64::max);
+    assert!(
+        (far - std::f64::consts::PI).abs() < 0.03 * std::f64::consts::PI,
+        "{far}"
+    );
+    let out = Command::new(adf_bin())
+        .arg("geodesic")
+        .arg(&sphere)
+        .args(["--from", "99999", "--out"])
+        .arg(&out_path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(4));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("99999"));
+}
