@@ -42,13 +42,17 @@ from ._adf import GpuError
 
 __all__ = [
     "GpuError",
+    "MatchResult",
     "Skeleton",
     "adf",
+    "descriptors",
     "eigen",
     "eigsh",
     "evaluate",
+    "geodesic",
     "laplacian",
     "load",
+    "match",
     "render",
     "segment",
     "skeleton",
@@ -616,3 +620,110 @@ def render(
         os.fspath(path) if path is not None else None,
         _options(adapter=adapter),
     )
+
+
+def geodesic(
+    vertices: Any,
+    faces: Any,
+    sources: Any,
+    *,
+    each: bool = False,
+    components: str = "largest",
+    repair: bool = False,
+) -> np.ndarray:
+    """Geodesic distances from source vertices, by the heat method on the intrinsic Delaunay
+    triangulation (as ``adf geodesic``).
+
+    ``sources``: one vertex index or a sequence of them (the input's numbering). Returns
+    ``(N,)`` float64, the distance of every vertex to the nearest source, or with
+    ``each=True`` ``(N, S)``, one column per source; NaN for vertices preparation dropped.
+    """
+    v, f = _vertices(vertices), _faces(faces)
+    src = np.atleast_1d(np.asarray(sources))
+    if src.dtype.kind not in "iu":
+        raise TypeError(f"sources must be vertex indices (integers), got dtype {src.dtype}")
+    if src.size == 0:
+        raise ValueError("sources is empty: give at least one source vertex")
+    opts = _options(components=components, repair=bool(repair))
+    columns = _adf.geodesic(v, f, [int(x) for x in src.ravel()], bool(each), opts)
+    return columns.T if each else columns[0]
+
+
+@dataclass
+class MatchResult:
+    """A dense correspondence from :func:`match` (maps in the inputs' vertex numbering).
+
+    Attributes
+    ----------
+    p2p : (N_target,) int64, ``p2p[j]`` = the source vertex matched to target vertex j
+        (−1 for a target vertex left out of the analysis)
+    p2p_reverse : (N_source,) int64, ``p2p_reverse[i]`` = the target vertex of source vertex i
+    fmap : (k, k) float64, the functional map: target coefficients = ``fmap @`` source's
+        (both eigenbases area-normalised)
+    landmarks : (L, 2) int64, matched ADF feature points (source vertex, target vertex) in
+        the analysed meshes' numbering, empty when none matched
+    details : dict, what ``adf match --json`` reports (orientation decision, energies,
+        timings, settings)
+    """
+
+    p2p: np.ndarray
+    p2p_reverse: np.ndarray
+    fmap: np.ndarray
+    landmarks: np.ndarray
+    details: dict = field(default_factory=dict)
+
+
+def match(
+    source_vertices: Any,
+    source_faces: Any,
+    target_vertices: Any,
+    target_faces: Any,
+    *,
+    k_fit: int = 30,
+    k_max: int = 100,
+    backend: str = "cpu",
+    threads: int = 0,
+    components: str = "largest",
+    repair: bool = False,
+) -> MatchResult:
+    """Dense correspondence between two meshes (as ``adf match``): ADF feature points
+    matched by signature, geodesic consistency and handedness (left and right decided
+    explicitly), a functional map fitted to descriptors and to heat kernels at the matched
+    points, refined by ZoomOut from ``k_fit`` to ``k_max`` pairs.
+
+    Meshes may differ in triangulation, resolution, vertex order, scale and placement.
+    Raises ``ValueError`` for meshes too small to match or malformed arrays.
+    """
+    a, b = _vertices(source_vertices), _faces(source_faces)
+    c, d = _vertices(target_vertices), _faces(target_faces)
+    opts = _options(backend=backend, threads=threads, components=components, repair=bool(repair))
+    p2p, reverse, fmap, details = _adf.match_meshes(a, b, c, d, _k(k_fit), _k(k_max), opts)
+    info = json.loads(details)
+    pairs = (info.get("landmarks") or {}).get("pairs") or []
+    landmarks = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    return MatchResult(p2p=p2p, p2p_reverse=reverse, fmap=fmap, landmarks=landmarks, details=info)
+
+
+def descriptors(
+    vertices: Any,
+    faces: Any,
+    kind: str = "adf",
+    *,
+    count: int = 32,
+    k: int = 100,
+    backend: str = "cpu",
+    components: str = "largest",
+    repair: bool = False,
+) -> np.ndarray:
+    """Scale-free pointwise spectral descriptors from the lowest ``k`` eigenpairs:
+    ``"adf"`` (the ADF at ``count`` log-spaced t in units of 1/λ₁), ``"hks"`` (the heat kernel
+    signature, φ₀ included) or ``"wks"`` (the wave kernel signature over log λ). Each is
+    multiplied by the area, so a scaled copy of a shape gets the same values. Returns
+    ``(N, count)`` float64, NaN rows for dropped vertices.
+    """
+    if kind not in ("adf", "hks", "wks"):
+        raise ValueError(f"kind must be 'adf', 'hks' or 'wks', got {kind!r}")
+    v, f = _vertices(vertices), _faces(faces)
+    opts = _options(backend=backend, components=components, repair=bool(repair))
+    columns = _adf.descriptors(v, f, kind, _k(count), _k(k), opts)
+    return columns.T

@@ -70,3 +70,27 @@ def render_image(
     path: str | None,
     options: dict[str, Any],
 ) -> npt.NDArray[np.uint8]: ...
+def geodesic(
+    vertices: npt.NDArray[Any],
+    faces: npt.NDArray[Any],
+    sources: list[int],
+    each: bool,
+    options: dict[str, Any],
+) -> npt.NDArray[np.float64]: ...
+def match_meshes(
+    source_vertices: npt.NDArray[Any],
+    source_faces: npt.NDArray[Any],
+    target_vertices: npt.NDArray[Any],
+    target_faces: npt.NDArray[Any],
+    k_fit: int,
+    k_max: int,
+    options: dict[str, Any],
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64], str]: ...
+def descriptors(
+    vertices: npt.NDArray[Any],
+    faces: npt.NDArray[Any],
+    kind: str,
+    count: int,
+    k: int,
+    options: dict[str, Any],
+) -> npt.NDArray[np.float64]: ...

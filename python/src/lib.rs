@@ -644,6 +644,98 @@ fn render_image<'py>(
     Ok(a.into_pyarray(py))
 }
 
+#[pyfunction]
+fn geodesic<'py>(
+    py: Python<'py>,
+    vertices: &Bound<'py, PyAny>,
+    faces: &Bound<'py, PyAny>,
+    sources: Vec<i64>,
+    each: bool,
+    options: &Bound<'py, PyDict>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let m = mesh(vertices, faces)?;
+    let s = settings(options)?;
+    if let Some(bad) = sources.iter().find(|&&x| x < 0) {
+        return Err(PyValueError::new_err(format!(
+            "source vertex {bad} does not exist: vertex indices are ≥ 0"
+        )));
+    }
+    let from: Vec<usize> = sources.iter().map(|&x| x as usize).collect();
+    let (cols, n) = run_released(py, |_| {
+        let p = pipeline::prepare(&m, &s)?;
+        Ok((pipeline::geodesic(&p, &from, each)?, p.input_vertices))
+    })?;
+    columns_array(py, cols, n)
+}
+
+#[pyfunction]
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
+fn match_meshes<'py>(
+    py: Python<'py>,
+    source_vertices: &Bound<'py, PyAny>,
+    source_faces: &Bound<'py, PyAny>,
+    target_vertices: &Bound<'py, PyAny>,
+    target_faces: &Bound<'py, PyAny>,
+    k_fit: usize,
+    k_max: usize,
+    options: &Bound<'py, PyDict>,
+) -> PyResult<(
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray2<f64>>,
+    String,
+)> {
+    let (a, b) = (
+        mesh(source_vertices, source_faces)?,
+        mesh(target_vertices, target_faces)?,
+    );
+    let s = settings(options)?;
+    let r = run_released(py, |progress| {
+        let options = adf::correspondence::MatchOptions {
+            k_fit,
+            k_max,
+            ..pipeline::match_options(&s)?
+        };
+        let pa = pipeline::prepare(&a, &s)?;
+        let pb = pipeline::prepare(&b, &s)?;
+        let source = adf::correspondence::Shape::new(&pa.mesh, &options, progress)?;
+        pipeline::match_prepared(&pa, &source, &pb, &options, progress)
+    })?;
+    let (rows, cols) = (r.fmap.nrows(), r.fmap.ncols());
+    let fmap = Array2::from_shape_fn((rows, cols), |(i, j)| r.fmap[(i, j)]);
+    let details =
+        serde_json::to_string(&r.details).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    Ok((
+        r.p2p.into_pyarray(py),
+        r.p2p_reverse.into_pyarray(py),
+        fmap.into_pyarray(py),
+        details,
+    ))
+}
+
+#[pyfunction]
+fn descriptors<'py>(
+    py: Python<'py>,
+    vertices: &Bound<'py, PyAny>,
+    faces: &Bound<'py, PyAny>,
+    kind: &str,
+    count: usize,
+    k: usize,
+    options: &Bound<'py, PyDict>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let m = mesh(vertices, faces)?;
+    let s = settings(options)?;
+    let kind = adf::correspondence::descriptors::DescriptorKind::parse(kind).map_err(to_py_err)?;
+    let (cols, n) = run_released(py, |progress| {
+        let p = pipeline::prepare(&m, &s)?;
+        Ok((
+            pipeline::descriptors(&p, kind, count, k, &s, progress)?,
+            p.input_vertices,
+        ))
+    })?;
+    columns_array(py, cols, n)
+}
+
 #[pymodule]
 fn _adf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GpuError", m.py().get_type::<GpuError>())?;
@@ -655,6 +747,9 @@ fn _adf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(adf_fields, m)?)?;
     m.add_function(wrap_pyfunction!(skeleton, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(geodesic, m)?)?;
+    m.add_function(wrap_pyfunction!(match_meshes, m)?)?;
+    m.add_function(wrap_pyfunction!(descriptors, m)?)?;
     m.add_function(wrap_pyfunction!(render_image, m)?)?;
     Ok(())
 }
