@@ -650,7 +650,7 @@ pub fn geodesic(p: &mesh::Prepared, from: &[usize], each: bool) -> Result<Vec<Ve
 pub struct MatchResult {
     /// Target input vertex → source input vertex (−1: left out of the analysis).
     pub p2p: Vec<i64>,
-    /// Source input vertex → target input vertex.
+    /// Source input vertex → target input vertex (empty unless asked for).
     pub p2p_reverse: Vec<i64>,
     /// The functional map (target coefficients = C · source coefficients).
     pub fmap: faer::Mat<f64>,
@@ -680,7 +680,11 @@ pub fn match_prepared(
     let m = match_shapes(source, &target, options, progress)?;
     Ok(MatchResult {
         p2p: map_to_input(&m.p2p, source_prepared, target_prepared),
-        p2p_reverse: map_to_input(&m.p2p_reverse, target_prepared, source_prepared),
+        p2p_reverse: if m.p2p_reverse.is_empty() {
+            Vec::new()
+        } else {
+            map_to_input(&m.p2p_reverse, target_prepared, source_prepared)
+        },
         fmap: m.fmap,
         details: m.details,
     })

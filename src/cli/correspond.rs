@@ -75,6 +75,8 @@ pub fn run_match(
     let options = MatchOptions {
         k_fit: args.k_fit,
         k_max: args.k_max,
+        // The reverse map costs as much as the forward one: only when it is written.
+        reverse: outputs.reverse_out.is_some() || outputs.out_dir.is_some(),
         ..pipeline::match_options(&settings)?
     };
     let progress = Progress::terminal(common.quiet);
@@ -116,7 +118,9 @@ pub fn run_match(
         if let Some(p) = &map_path {
             output::write_npy_i64(p, p2p)?;
         }
-        if let Some(p) = &reverse_path {
+        if let Some(p) = &reverse_path
+            && !reverse.is_empty()
+        {
             output::write_npy_i64(p, reverse)?;
         }
         if let Some(p) = &fmap_path {

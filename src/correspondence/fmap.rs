@@ -115,12 +115,27 @@ pub fn p2p_from_fmap(
     target: &Basis,
     rows: Option<&[u32]>,
 ) -> Vec<u32> {
+    p2p_among(c, source, target, rows, None)
+}
+
+/// [`p2p_from_fmap`] onto the source vertices `candidates` only (None: all).
+fn p2p_among(
+    c: MatRef<'_, f64>,
+    source: &Basis,
+    target: &Basis,
+    rows: Option<&[u32]>,
+    candidates: Option<&[u32]>,
+) -> Vec<u32> {
     let (kt, ks) = (c.nrows(), c.ncols());
-    let mut embedded = Mat::<f64>::zeros(source.n(), kt);
+    let phi = match candidates {
+        Some(s) => Mat::from_fn(s.len(), ks, |i, j| source.vectors[(s[i] as usize, j)]),
+        None => source.vectors.as_ref().subcols(0, ks).to_owned(),
+    };
+    let mut embedded = Mat::<f64>::zeros(phi.nrows(), kt);
     matmul(
         embedded.as_mut(),
         Accum::Replace,
-        source.vectors.as_ref().subcols(0, ks),
+        phi.as_ref(),
         c.transpose(),
         1.0,
         Par::rayon(0),
@@ -129,16 +144,28 @@ pub fn p2p_from_fmap(
         Some(r) => Mat::from_fn(r.len(), kt, |i, j| target.vectors[(r[i] as usize, j)]),
         None => target.vectors.as_ref().subcols(0, kt).to_owned(),
     };
-    nearest_rows(queries.as_ref(), embedded.as_ref())
+    let nearest = nearest_rows(queries.as_ref(), embedded.as_ref());
+    match candidates {
+        Some(s) => nearest.iter().map(|&i| s[i as usize]).collect(),
+        None => nearest,
+    }
 }
 
 /// For each row of `queries`, the index of the nearest row of `points` (Euclidean): tiles of
 /// [`QUERY_TILE`] × [`POINT_TILE`] products `‖p‖² − 2q·p` that stay in cache, the queries
-/// split over the cores.
+/// split over the cores. The products are f32 (twice the f64 rate; ranking neighbours needs
+/// no more: the embeddings' coordinates are O(1) and ties closer than 1e-6 are arbitrary
+/// either way).
 pub fn nearest_rows(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> Vec<u32> {
     let (nq, np) = (queries.nrows(), points.nrows());
-    let point_norms: Vec<f64> = (0..np)
-        .map(|i| (0..points.ncols()).map(|j| points[(i, j)].powi(2)).sum())
+    let q32 = Mat::<f32>::from_fn(nq, queries.ncols(), |i, j| queries[(i, j)] as f32);
+    let p32 = Mat::<f32>::from_fn(np, points.ncols(), |i, j| points[(i, j)] as f32);
+    let point_norms: Vec<f32> = (0..np)
+        .map(|i| {
+            (0..points.ncols())
+                .map(|j| points[(i, j)].powi(2))
+                .sum::<f64>() as f32
+        })
         .collect();
     let mut out = vec![0u32; nq];
     let threads = std::thread::available_parallelism()
@@ -148,23 +175,23 @@ pub fn nearest_rows(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> Vec<u3
     let per = nq.div_ceil(threads);
     std::thread::scope(|scope| {
         for (t, chunk) in out.chunks_mut(per.max(1)).enumerate() {
-            let point_norms = &point_norms;
+            let (point_norms, q32, p32) = (&point_norms, &q32, &p32);
             scope.spawn(move || {
                 let start = t * per;
-                let mut tile = Mat::<f64>::zeros(QUERY_TILE, POINT_TILE);
-                let mut best = vec![f64::INFINITY; QUERY_TILE];
+                let mut tile = Mat::<f32>::zeros(QUERY_TILE, POINT_TILE);
+                let mut best = vec![f32::INFINITY; QUERY_TILE];
                 for q0 in (0..chunk.len()).step_by(QUERY_TILE) {
                     let rows = QUERY_TILE.min(chunk.len() - q0);
-                    best[..rows].fill(f64::INFINITY);
+                    best[..rows].fill(f32::INFINITY);
                     for p0 in (0..np).step_by(POINT_TILE) {
                         let cols = POINT_TILE.min(np - p0);
                         let mut t = tile.as_mut().submatrix_mut(0, 0, rows, cols);
                         matmul(
                             t.rb_mut(),
                             Accum::Replace,
-                            queries.subrows(start + q0, rows),
-                            points.subrows(p0, cols).transpose(),
-                            1.0,
+                            q32.as_ref().subrows(start + q0, rows),
+                            p32.as_ref().subrows(p0, cols).transpose(),
+                            1.0f32,
                             Par::Seq,
                         );
                         for c in 0..cols {
@@ -188,7 +215,7 @@ pub fn nearest_rows(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> Vec<u3
 
 /// Query rows per nearest-neighbour tile.
 const QUERY_TILE: usize = 128;
-/// Point rows per nearest-neighbour tile (128 × 1024 f64 products: 1 MiB).
+/// Point rows per nearest-neighbour tile (128 × 1024 f32 products: 512 KiB).
 const POINT_TILE: usize = 1024;
 
 /// The functional map (k_t × k_s) of a point-to-point map `p2p` (target vertex → source
@@ -244,18 +271,28 @@ pub fn fmap_from_p2p(
     }
 }
 
+/// The vertices the intermediate steps of ZoomOut use: a sample of the target's (the maps
+/// estimated on them) and of the source's (the candidates they map to); None: all.
+#[derive(Clone, Copy, Default)]
+pub struct Samples<'a> {
+    /// Target vertices mapped.
+    pub target: Option<&'a [u32]>,
+    /// Source vertices mapped to.
+    pub source: Option<&'a [u32]>,
+}
+
 /// ZoomOut from a k0 × k0 functional map up to `k_max`, `step` pairs at a time; the
-/// intermediate maps are estimated on the target vertices `sample` (None: all), the last on
-/// all. Returns the final functional map and the target → source map.
+/// intermediate maps are estimated on the samples, the last on all vertices. Returns the
+/// final functional map and the target → source map.
 pub fn zoomout(
     c0: MatRef<'_, f64>,
     source: &Basis,
     target: &Basis,
     k_max: usize,
     step: usize,
-    sample: Option<&[u32]>,
+    samples: Samples<'_>,
 ) -> (Mat<f64>, Vec<u32>) {
-    zoomout_to(c0, source, target, k_max, step, sample, true)
+    zoomout_to(c0, source, target, k_max, step, samples, true)
 }
 
 /// [`zoomout`] that stops at the functional map of `k_max` pairs (estimated on the sample)
@@ -266,9 +303,9 @@ pub fn zoomout_coarse(
     target: &Basis,
     k_max: usize,
     step: usize,
-    sample: Option<&[u32]>,
+    samples: Samples<'_>,
 ) -> Mat<f64> {
-    zoomout_to(c0, source, target, k_max, step, sample, false).0
+    zoomout_to(c0, source, target, k_max, step, samples, false).0
 }
 
 fn zoomout_to(
@@ -277,7 +314,7 @@ fn zoomout_to(
     target: &Basis,
     k_max: usize,
     step: usize,
-    sample: Option<&[u32]>,
+    samples: Samples<'_>,
     final_map: bool,
 ) -> (Mat<f64>, Vec<u32>) {
     let k_max = k_max.min(source.k()).min(target.k());
@@ -290,8 +327,12 @@ fn zoomout_to(
         if last && !final_map {
             return (c, p2p);
         }
-        let rows = if last { None } else { sample };
-        let mapped = p2p_from_fmap(c.as_ref(), source, target, rows);
+        let (rows, candidates) = if last {
+            (None, None)
+        } else {
+            (samples.target, samples.source)
+        };
+        let mapped = p2p_among(c.as_ref(), source, target, rows, candidates);
         match rows {
             Some(r) => {
                 for (&row, &m) in r.iter().zip(&mapped) {

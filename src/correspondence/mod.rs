@@ -50,7 +50,8 @@ pub struct MatchOptions {
     pub k_max: usize,
     /// Pairs added per ZoomOut step.
     pub step: usize,
-    /// Target vertices the intermediate ZoomOut steps are estimated on (all if fewer).
+    /// Target vertices the intermediate ZoomOut steps are estimated on (all if fewer); they map
+    /// onto 4× as many source vertices.
     pub sample: usize,
     /// Weight of commutativity with the Laplacians, relative to descriptor preservation.
     pub mu: f64,
@@ -58,6 +59,8 @@ pub struct MatchOptions {
     pub descriptors: usize,
     /// Landmarks per shape at most (the highest ADF maxima).
     pub landmarks: usize,
+    /// Also compute the source → target map (as costly as the target → source one).
+    pub reverse: bool,
     /// The ADF's t for landmarks, in units of 1/λ₁.
     pub landmark_t: f64,
     /// Eigen backend and its settings.
@@ -79,6 +82,7 @@ impl Default for MatchOptions {
             descriptors: 32,
             landmarks: 12,
             landmark_t: 0.25,
+            reverse: true,
             backend: Backend::Cpu,
             eigen: EigenOptions::default(),
         }
@@ -378,7 +382,7 @@ fn unit(v: [f64; 3]) -> [f64; 3] {
 pub struct Match {
     /// Target vertex → source vertex (the prepared meshes' numbering).
     pub p2p: Vec<u32>,
-    /// Source vertex → target vertex.
+    /// Source vertex → target vertex (empty unless [`MatchOptions::reverse`]).
     pub p2p_reverse: Vec<u32>,
     /// The functional map, target coefficients = C · source coefficients (k_max × k_max, in the
     /// area-normalised bases).
@@ -422,6 +426,11 @@ pub struct MatchSeconds {
     /// ZoomOut and both point-to-point maps.
     pub refine: f64,
 }
+
+/// The intermediate ZoomOut steps map the target's sample onto this many times as many of
+/// the source's vertices (a denser sample than the target's, so the sampled map is not
+/// coarser than the shapes' own resolution ratio needs).
+const SOURCE_SAMPLE: usize = 4;
 
 /// Landmark assignments tried as seeds of the map.
 const CANDIDATES: usize = 6;
@@ -487,7 +496,12 @@ pub fn match_shapes(
         let residual = (&(&c * &a) - &b).norm_l2() / b.norm_l2().max(1e-300);
         (c, residual)
     };
-    let coarse_sample = sample_vertices(&target.mesh, COARSE_SAMPLE);
+    let coarse_target = sample_vertices(&target.mesh, COARSE_SAMPLE);
+    let coarse_source = sample_vertices(&source.mesh, 4 * COARSE_SAMPLE);
+    let coarse_samples = fmap::Samples {
+        target: coarse_target.as_deref(),
+        source: coarse_source.as_deref(),
+    };
     let coarse_k = (2 * k).min(options.k_max);
     let mut tried = Vec::new();
     let mut best: Option<(f64, Mat<f64>, f64, Option<usize>)> = None;
@@ -504,7 +518,7 @@ pub fn match_shapes(
             &target.basis,
             coarse_k,
             COARSE_STEP,
-            coarse_sample.as_deref(),
+            coarse_samples,
         );
         let energy = isometry_defect(&c, &source.basis.values, &target.basis.values);
         tried.push(energy);
@@ -525,18 +539,26 @@ pub fn match_shapes(
     let fit_seconds = tic.elapsed().as_secs_f64();
 
     let tic = Instant::now();
-    let sample = sample_vertices(&target.mesh, options.sample);
+    let target_sample = sample_vertices(&target.mesh, options.sample);
+    let source_sample = sample_vertices(&source.mesh, SOURCE_SAMPLE * options.sample);
     let (c, p2p) = fmap::zoomout(
         c0.as_ref(),
         &source.basis,
         &target.basis,
         options.k_max,
         options.step,
-        sample.as_deref(),
+        fmap::Samples {
+            target: target_sample.as_deref(),
+            source: source_sample.as_deref(),
+        },
     );
     // The reverse map from the same functional map: source coefficients = Cᵀ · target's.
-    let ct = c.transpose().to_owned();
-    let p2p_reverse = fmap::p2p_from_fmap(ct.as_ref(), &target.basis, &source.basis, None);
+    let p2p_reverse = if options.reverse {
+        let ct = c.transpose().to_owned();
+        fmap::p2p_from_fmap(ct.as_ref(), &target.basis, &source.basis, None)
+    } else {
+        Vec::new()
+    };
     let refine_seconds = tic.elapsed().as_secs_f64();
     let kk = c.nrows();
     let commutativity = {
