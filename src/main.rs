@@ -150,6 +150,10 @@ enum Command {
         /// Several targets: DIR/<target>.npy, <target>.reverse.npy and <target>.fmap.npy.
         #[arg(long)]
         out_dir: Option<PathBuf>,
+        /// One target: a picture of the match (PNG): the source coloured by position, the
+        /// target coloured through the map, side by side.
+        #[arg(long, conflicts_with = "out_dir")]
+        png: Option<PathBuf>,
         /// Pairs of the initial functional map.
         #[arg(long, default_value_t = adf::correspondence::MatchOptions::default().k_fit)]
         k_fit: usize,
@@ -388,6 +392,7 @@ fn run(cli: Cli) -> Result<()> {
             fmap,
             reverse_out,
             out_dir,
+            png,
             k_fit,
             k_max,
             solver,
@@ -400,6 +405,7 @@ fn run(cli: Cli) -> Result<()> {
                 out_dir: out_dir.as_deref(),
                 fmap: fmap.as_deref(),
                 reverse_out: reverse_out.as_deref(),
+                png: png.as_deref(),
             },
             &cli::correspond::MatchArgs { k_fit, k_max },
             &solver,

@@ -654,6 +654,8 @@ pub struct MatchResult {
     pub p2p_reverse: Vec<i64>,
     /// The functional map (target coefficients = C · source coefficients).
     pub fmap: faer::Mat<f64>,
+    /// The map between the prepared meshes (for pictures).
+    pub prepared_p2p: Vec<u32>,
     /// The summary.
     pub details: crate::correspondence::MatchDetails,
 }
@@ -686,6 +688,7 @@ pub fn match_prepared(
             map_to_input(&m.p2p_reverse, target_prepared, source_prepared)
         },
         fmap: m.fmap,
+        prepared_p2p: m.p2p,
         details: m.details,
     })
 }

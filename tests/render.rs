@@ -438,6 +438,21 @@ fn the_default_view_comes_from_the_shape_not_the_file_axes() {
     let b = bbox(&reference, 0, 240, mesh_px).unwrap();
     let ratio = (b[3] - b[1]) as f64 / (b[2] - b[0]) as f64;
     assert!((1.5..2.6).contains(&ratio), "aspect {ratio} of {b:?}");
+    // A landscape picture puts the largest extent across instead: wider than tall.
+    let wide = RenderOptions {
+        width: 360,
+        height: 240,
+        ..o.clone()
+    };
+    let landscape = r
+        .render(&egg, &Colouring::Field(field.clone()), None, &wide)
+        .unwrap();
+    let b = bbox(&landscape, 0, 360, mesh_px).unwrap();
+    let ratio = (b[2] - b[0]) as f64 / (b[3] - b[1]) as f64;
+    assert!(
+        (1.5..2.6).contains(&ratio),
+        "landscape aspect {ratio} of {b:?}"
+    );
     for q in [
         [0.8, 0.36, 0.48, 0.0],
         [0.5, -0.5, 0.5, 0.5],

@@ -8,6 +8,7 @@ use adf::error::{Error, Result};
 use adf::output;
 use adf::pipeline;
 use adf::progress::Progress;
+use adf::render;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -18,6 +19,7 @@ pub struct MatchOutputs<'a> {
     pub out_dir: Option<&'a Path>,
     pub fmap: Option<&'a Path>,
     pub reverse_out: Option<&'a Path>,
+    pub png: Option<&'a Path>,
 }
 
 /// Options of `adf match` beyond the outputs.
@@ -53,6 +55,14 @@ pub fn run_match(
     }
     let mut inputs: Vec<&Path> = vec![source_path];
     inputs.extend(targets.iter().map(|t| t.as_path()));
+    if let Some(png) = outputs.png {
+        output::refuse_overwriting_input(png, &inputs)?;
+        if targets.len() > 1 {
+            return Err(Error::InvalidRequest(
+                "--png draws one match: give one target (or none of --png)".into(),
+            ));
+        }
+    }
     for out in [outputs.out, outputs.fmap, outputs.reverse_out]
         .into_iter()
         .flatten()
@@ -122,6 +132,23 @@ pub fn run_match(
             && !reverse.is_empty()
         {
             output::write_npy_i64(p, reverse)?;
+        }
+        if let Some(png) = outputs.png {
+            let renderer = render::Renderer::new(render::RendererKind::Auto, None)?;
+            // Two landscape halves, so each shape lies along its picture's width.
+            let options = render::RenderOptions {
+                width: 1600,
+                height: 600,
+                ..Default::default()
+            };
+            let image = render::correspondence_picture(
+                &renderer,
+                &source_prepared.mesh,
+                &target_prepared.mesh,
+                &m.prepared_p2p,
+                &options,
+            )?;
+            render::write_png(png, &image)?;
         }
         if let Some(p) = &fmap_path {
             let (r, c) = (m.fmap.nrows(), m.fmap.ncols());

@@ -6,8 +6,8 @@
 //! Colours: viridis for the ADF, blue–white–red (symmetric about 0) for eigenvectors, distinct
 //! golden-angle hues for segments; bones thick yellow, improvement joints red, joints blue,
 //! tips yellow (the paper's colours). The default camera looks along the shape's axis of least
-//! extent, up along its largest ([`View::Shape`]), so the picture does not depend on how the
-//! file happens to be oriented.
+//! extent with its largest extent along the picture's longer side ([`View::Shape`]), so the
+//! picture does not depend on how the file happens to be oriented.
 //!
 //! ```
 //! use adf::render::{self, Colouring, RenderOptions, RendererKind};
@@ -42,6 +42,8 @@ pub enum Colouring {
     Signed(Vec<f64>),
     /// One label per face, a distinct colour each.
     Segments(Vec<u32>),
+    /// A colour per vertex (RGB in [0, 1]), interpolated across faces; no legend.
+    Rgb(Vec<[f32; 3]>),
     /// Plain grey.
     Plain,
 }
@@ -49,11 +51,12 @@ pub enum Colouring {
 /// Where the camera looks from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum View {
-    /// Along the surface's axis of least extent, up along its largest (area-weighted
-    /// principal axes; signs from the skewness along each axis: the camera on the side of the
-    /// longer tail of the least axis, the longer tail of the largest axis down): the same
-    /// picture however the file is rotated — an animal or a standing figure from the side, a
-    /// flat part face-on.
+    /// Along the surface's axis of least extent, the largest extent along the picture's longer
+    /// side: in a landscape picture the largest runs across and the second is up, in a square
+    /// or portrait one the largest is up (area-weighted principal axes; signs from the
+    /// skewness along each axis: the camera on the side of the longer tail of the least axis,
+    /// the longer tail of the up axis down): the same picture however the file is rotated —
+    /// an animal on its legs from the side, a flat part face-on.
     Shape,
     /// Fixed in the file's axes: azimuth about y (0: looking down −z) and elevation, degrees.
     Angles {
@@ -411,7 +414,7 @@ impl Renderer {
                 options.width, options.height
             )));
         }
-        let frame_camera = view::frame(mesh, options.view);
+        let frame_camera = view::frame(mesh, options.view, options.width > options.height);
         let (frame, legend) = prepare(
             mesh,
             colouring,
@@ -497,7 +500,20 @@ fn prepare(
             }
             (2.0, (0.0, 1.0), None)
         }
+        Colouring::Rgb(c) => {
+            if c.len() != n {
+                return Err(Error::InvalidRequest(format!(
+                    "{} colours for {n} vertices",
+                    c.len()
+                )));
+            }
+            (2.0, (0.0, 1.0), None)
+        }
         Colouring::Plain => (2.0, (0.0, 1.0), None),
+    };
+    let vertex_rgb = match colouring {
+        Colouring::Rgb(c) => Some(c),
+        _ => None,
     };
     // Segments are drawn on the mesh split along their boundaries (no staircases).
     let split;
@@ -529,6 +545,13 @@ fn prepare(
         };
         for &v in f {
             let p = mesh.positions[v as usize];
+            let colour = match vertex_rgb {
+                Some(c) => {
+                    let [r, g, b] = c[v as usize];
+                    [r, g, b, 1.0]
+                }
+                None => colour,
+            };
             let value = values
                 .map(|vals| ((vals[v as usize] - range.0) / (range.1 - range.0)) as f32)
                 .filter(|x| x.is_finite())
@@ -622,8 +645,91 @@ fn make_legend(
             options.width,
             options.height,
         )),
-        Colouring::Plain => None,
+        Colouring::Plain | Colouring::Rgb(_) => None,
     }
+}
+
+/// A correspondence: the source coloured by position along its own principal axes (red,
+/// green, blue for the largest, second and least extent), the target coloured through the map
+/// (target vertex j takes the colour of source vertex `p2p[j]`), side by side, each seen from
+/// its own shape. Where the map is right, the two colourings match part for part; a symmetric
+/// flip shows as swapped colours on the two sides.
+pub fn correspondence_picture(
+    renderer: &Renderer,
+    source: &TriMesh,
+    target: &TriMesh,
+    p2p: &[u32],
+    options: &RenderOptions,
+) -> Result<Image> {
+    if p2p.len() != target.num_vertices() {
+        return Err(Error::InvalidRequest(format!(
+            "the map has {} entries for a target of {} vertices",
+            p2p.len(),
+            target.num_vertices()
+        )));
+    }
+    if let Some(&bad) = p2p.iter().find(|&&s| s as usize >= source.num_vertices()) {
+        return Err(Error::InvalidRequest(format!(
+            "the map names source vertex {bad}, but the source has {} vertices",
+            source.num_vertices()
+        )));
+    }
+    let colours = position_colours(source);
+    let mapped: Vec<[f32; 3]> = p2p.iter().map(|&s| colours[s as usize]).collect();
+    let half = RenderOptions {
+        width: (options.width / 2).max(16),
+        legend: false,
+        ..options.clone()
+    };
+    let a = renderer.render(source, &Colouring::Rgb(colours), None, &half)?;
+    let b = renderer.render(target, &Colouring::Rgb(mapped), None, &half)?;
+    Ok(Image::grid(&[a, b], 2))
+}
+
+/// Each vertex's position along the mesh's principal axes (largest extent first), scaled to
+/// [0.15, 0.95] per axis: a smooth colouring that is the same however the mesh is placed.
+fn position_colours(mesh: &TriMesh) -> Vec<[f32; 3]> {
+    let n = mesh.num_vertices().max(1);
+    let p = &mesh.positions;
+    let centre = [0, 1, 2].map(|d| p.iter().map(|x| x[d]).sum::<f64>() / n as f64);
+    let mut cov = nalgebra::Matrix3::<f64>::zeros();
+    for x in p {
+        let r = [x[0] - centre[0], x[1] - centre[1], x[2] - centre[2]];
+        for i in 0..3 {
+            for j in 0..3 {
+                cov[(i, j)] += r[i] * r[j];
+            }
+        }
+    }
+    let eig = cov.symmetric_eigen();
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let coords: Vec<[f64; 3]> = p
+        .iter()
+        .map(|x| {
+            let r = [x[0] - centre[0], x[1] - centre[1], x[2] - centre[2]];
+            order.map(|a| {
+                let v = eig.eigenvectors.column(a);
+                r[0] * v[0] + r[1] * v[1] + r[2] * v[2]
+            })
+        })
+        .collect();
+    let lo = [0, 1, 2].map(|d| coords.iter().map(|c| c[d]).fold(f64::INFINITY, f64::min));
+    let hi = [0, 1, 2].map(|d| {
+        coords
+            .iter()
+            .map(|c| c[d])
+            .fold(f64::NEG_INFINITY, f64::max)
+    });
+    coords
+        .iter()
+        .map(|c| {
+            [0, 1, 2].map(|d| {
+                let t = (c[d] - lo[d]) / (hi[d] - lo[d]).max(1e-300);
+                (0.15 + 0.8 * t) as f32
+            })
+        })
+        .collect()
 }
 
 /// Pixels the legend of this picture takes at its right edge (`with_skeleton`: a skeleton is

@@ -100,13 +100,17 @@ pub(super) struct CameraFrame {
     half: DVec3,
 }
 
-pub(super) fn frame(mesh: &TriMesh, view: View) -> CameraFrame {
+pub(super) fn frame(mesh: &TriMesh, view: View, landscape: bool) -> CameraFrame {
     let (back, up) = match view {
         View::Shape => {
             // The camera on the side the least axis's longer tail points to (a face's nose
-            // towards the viewer); the largest axis's longer tail (legs, a stem) points down.
+            // towards the viewer). In a landscape picture the largest extent runs along its
+            // width and the second one up (an animal stands on its legs, seen from the
+            // side); otherwise the largest extent is up. The up axis's longer tail (legs, a
+            // stem) points down.
             let (axes, _) = principal_axes(mesh);
-            (DVec3::from_array(axes[2]), -DVec3::from_array(axes[0]))
+            let up_axis = if landscape { axes[1] } else { axes[0] };
+            (DVec3::from_array(axes[2]), -DVec3::from_array(up_axis))
         }
         View::Angles { azimuth, elevation } => {
             let (az, el) = (azimuth.to_radians(), elevation.to_radians());
