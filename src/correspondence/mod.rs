@@ -154,20 +154,16 @@ impl Shape {
         progress.check()?;
 
         let tic = Instant::now();
-        let adf = descriptors(
-            &pairs.values,
-            pairs.vectors.as_ref(),
-            area,
-            DescriptorKind::Adf,
-            options.descriptors,
-        )?;
-        let wks = descriptors(
-            &pairs.values,
-            pairs.vectors.as_ref(),
-            area,
-            DescriptorKind::Wks,
-            options.descriptors,
-        )?;
+        let [adf, wks] = [DescriptorKind::Adf, DescriptorKind::Wks].map(|kind| {
+            descriptors(
+                &pairs.values,
+                pairs.vectors.as_ref(),
+                area,
+                kind,
+                options.descriptors,
+            )
+        });
+        let (adf, wks) = (adf?, wks?);
         let q = adf.ncols() + wks.ncols();
         let mut all = Mat::<f64>::zeros(n, q);
         all.as_mut()

@@ -57,18 +57,8 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eigen::EigenOptions;
     use crate::eigen::lanczos::filter::FILTER_BLOCK;
-    use crate::operator::{LaplaceBeltrami, MassKind};
-
-    /// The 10,242-vertex icosphere's operator (lumped mass).
-    fn sphere_10k() -> LaplaceBeltrami {
-        LaplaceBeltrami::new(&crate::mesh::icosphere(5), MassKind::Lumped).unwrap()
-    }
-
-    fn default_solver(op: &LaplaceBeltrami) -> ShiftInvertLanczos<'_> {
-        ShiftInvertLanczos::new(op, EigenOptions::default(), &Progress::hidden()).unwrap()
-    }
+    use crate::eigen::lanczos::tests::{default_solver, sphere_10k};
 
     /// The 10,242-vertex sphere at k = 200 takes the filtered path, and agrees with plain
     /// shift-invert: eigenvalues to 1e-10 (relative to max(λ, λ₁)), residuals ≤ 1e-8, the

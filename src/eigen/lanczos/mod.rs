@@ -784,16 +784,17 @@ impl Ritz {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::operator::MassKind;
 
     /// The 10,242-vertex icosphere's operator (lumped mass).
-    fn sphere_10k() -> LaplaceBeltrami {
+    pub(in crate::eigen) fn sphere_10k() -> LaplaceBeltrami {
         LaplaceBeltrami::new(&crate::mesh::icosphere(5), MassKind::Lumped).unwrap()
     }
 
-    fn default_solver(op: &LaplaceBeltrami) -> ShiftInvertLanczos<'_> {
+    /// The band solver with default options.
+    pub(in crate::eigen) fn default_solver(op: &LaplaceBeltrami) -> ShiftInvertLanczos<'_> {
         ShiftInvertLanczos::new(op, EigenOptions::default(), &Progress::hidden()).unwrap()
     }
 
