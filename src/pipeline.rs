@@ -635,12 +635,7 @@ pub fn geodesic(p: &mesh::Prepared, from: &[usize], each: bool) -> Result<Vec<Ve
         .collect::<Result<_>>()?;
     let g = crate::geodesic::HeatGeodesics::new(&p.mesh)?;
     Ok(if each {
-        let d = g.distances_from_each(&sources)?;
-        (0..d.ncols())
-            .map(|j| {
-                p.vertex_values_to_input(&d.col(j).iter().copied().collect::<Vec<_>>(), f64::NAN)
-            })
-            .collect()
+        columns_to_input(p, &g.distances_from_each(&sources)?)
     } else {
         vec![p.vertex_values_to_input(&g.distances(&sources)?, f64::NAN)]
     })
@@ -718,7 +713,69 @@ pub fn descriptors(
         kind,
         count,
     )?;
-    Ok((0..d.ncols())
-        .map(|j| p.vertex_values_to_input(&d.col(j).iter().copied().collect::<Vec<_>>(), f64::NAN))
-        .collect())
+    Ok(columns_to_input(p, &d))
+}
+
+/// Each column of a per-vertex matrix of the prepared mesh, in the input's numbering (NaN for
+/// a vertex left out).
+fn columns_to_input(p: &mesh::Prepared, m: &faer::Mat<f64>) -> Vec<Vec<f64>> {
+    (0..m.ncols())
+        .map(|j| p.vertex_values_to_input(&m.col(j).iter().copied().collect::<Vec<_>>(), f64::NAN))
+        .collect()
+}
+
+/// Scores a map given in the input files' numbering (`map[j]`: the source input vertex of
+/// target vertex j, −1 unmapped; `truth` likewise, None: the identity) on the prepared source:
+/// entries are checked against the source's input vertices (the message names the entry),
+/// then moved to the prepared mesh (−1 where preparation dropped the vertex).
+pub fn score_map(
+    source: &mesh::Prepared,
+    map: &[i64],
+    truth: Option<&[i64]>,
+) -> Result<crate::correspondence::score::MapScore> {
+    let to_prepared = crate::correspondence::input_to_prepared(source);
+    let convert = |what: &str, values: &[i64]| -> Result<Vec<i64>> {
+        values
+            .iter()
+            .enumerate()
+            .map(|(j, &s)| match s {
+                -1 => Ok(-1),
+                s if s >= 0 && (s as usize) < to_prepared.len() => {
+                    Ok(to_prepared[s as usize].map_or(-1, |v| v as i64))
+                }
+                s => Err(Error::InvalidRequest(format!(
+                    "{what} entry {j} is {s}, not a vertex of the source (0 to {}, or −1)",
+                    to_prepared.len().saturating_sub(1)
+                ))),
+            })
+            .collect()
+    };
+    let map = convert("map", map)?;
+    let truth = truth.map(|t| convert("truth", t)).transpose()?;
+    if truth.is_none() && map.len() > source.input_vertices {
+        return Err(Error::InvalidRequest(format!(
+            "without a truth the map is compared with the identity, but it has {} entries for a source of {} vertices",
+            map.len(),
+            source.input_vertices
+        )));
+    }
+    // The identity in the input's numbering, moved to the prepared mesh like the map.
+    let identity;
+    let truth = match truth {
+        Some(t) => Some(t),
+        None if source.vertex_origin.len() == source.input_vertices
+            && source
+                .vertex_origin
+                .iter()
+                .enumerate()
+                .all(|(v, &o)| o as usize == v) =>
+        {
+            None
+        }
+        None => {
+            identity = convert("truth", &(0..map.len() as i64).collect::<Vec<_>>())?;
+            Some(identity)
+        }
+    };
+    crate::correspondence::score::score_map(&source.mesh, &map, truth.as_deref())
 }

@@ -231,6 +231,21 @@ fn the_command_line_matches_and_scores() {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(v["score"]["mean_error"].as_f64().unwrap() < 0.025, "{v}");
+    // An entry that is no vertex (−5) is refused with the entry named, not skipped.
+    let mut bad = m.clone();
+    bad[7] = -5;
+    let bad_map = dir.path().join("bad.npy");
+    adf::output::write_npy_i64(&bad_map, &bad).unwrap();
+    let out = Command::new(adf_bin())
+        .args(["evaluate", "--quiet", "--map"])
+        .arg(&bad_map)
+        .arg("--source")
+        .arg(&source)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(4), "{stderr}");
+    assert!(stderr.contains("entry 7 is -5"), "{stderr}");
     // A file that is no mesh, and a missing one.
     let junk = dir.path().join("junk.obj");
     std::fs::write(&junk, "this is not a mesh\n").unwrap();

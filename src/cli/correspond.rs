@@ -3,7 +3,7 @@
 
 use super::args::{Common, SolverArgs};
 use super::{prepare, print_json_with_peak_memory};
-use adf::correspondence::{self, MatchOptions, Shape, score};
+use adf::correspondence::{MatchOptions, Shape};
 use adf::error::{Error, Result};
 use adf::output;
 use adf::pipeline;
@@ -262,21 +262,7 @@ pub fn run_evaluate_map(
     let map = output::read_npy_indices(map_path)?;
     let truth = truth_path.map(output::read_npy_indices).transpose()?;
     let p = prepare(source_path, &solver.settings(), common.quiet)?;
-    let to_prepared = correspondence::input_to_prepared(&p);
-    let convert = |values: &[i64]| -> Vec<i64> {
-        values
-            .iter()
-            .map(|&s| {
-                if s < 0 || s as usize >= to_prepared.len() {
-                    if s >= to_prepared.len() as i64 { s } else { -1 }
-                } else {
-                    to_prepared[s as usize].map_or(-1, |v| v as i64)
-                }
-            })
-            .collect()
-    };
-    let (map_p, truth_p) = (convert(&map), truth.as_deref().map(convert));
-    let s = score::score_map(&p.mesh, &map_p, truth_p.as_deref()).map_err(|e| match e {
+    let s = pipeline::score_map(&p, &map, truth.as_deref()).map_err(|e| match e {
         Error::InvalidRequest(m) => Error::InvalidRequest(format!("{}: {m}", map_path.display())),
         e => e,
     })?;

@@ -34,7 +34,7 @@ use crate::geodesic::HeatGeodesics;
 use crate::mesh::{TriMesh, cross, dot, sub};
 use crate::operator::{LaplaceBeltrami, Mass, MassKind};
 use crate::progress::Progress;
-use descriptors::{DescriptorKind, descriptors, diffusion_times};
+use descriptors::{DescriptorKind, descriptors};
 use faer::Mat;
 use fmap::Basis;
 use landmarks::{LandmarkMatch, LandmarkSet};
@@ -442,10 +442,16 @@ fn isometry_defect(c: &Mat<f64>, source_values: &[f64], target_values: &[f64]) -
     let ctc = c.transpose() * c;
     let identity = Mat::<f64>::identity(k, k);
     let orthogonality = (&ctc - &identity).norm_l2() / (k as f64).sqrt();
+    orthogonality + commutativity(c, source_values, target_values)
+}
+
+/// `‖CΛ_s − Λ_tC‖ / ‖Λ_t‖` over C's pairs: 0 for an isometry's map.
+fn commutativity(c: &Mat<f64>, source_values: &[f64], target_values: &[f64]) -> f64 {
+    let k = c.nrows();
     let (ls, lt) = (&source_values[..k], &target_values[..k]);
     let diff = Mat::from_fn(k, k, |i, j| c[(i, j)] * (ls[j] - lt[i]));
     let scale = lt.iter().map(|x| x * x).sum::<f64>().sqrt();
-    orthogonality + diff.norm_l2() / scale.max(1e-300)
+    diff.norm_l2() / scale.max(1e-300)
 }
 
 /// Heat kernels about a landmark at these times (units of 1/λ₁): functions that tell the
@@ -557,12 +563,7 @@ pub fn match_shapes(
     };
     let refine_seconds = tic.elapsed().as_secs_f64();
     let kk = c.nrows();
-    let commutativity = {
-        let (ls, lt) = (&source.basis.values[..kk], &target.basis.values[..kk]);
-        let diff = Mat::from_fn(kk, kk, |i, j| c[(i, j)] * (ls[j] - lt[i]));
-        let scale = lt.iter().map(|x| x * x).sum::<f64>().sqrt();
-        diff.norm_l2() / scale.max(1e-300)
-    };
+    let commutativity = commutativity(&c, &source.basis.values, &target.basis.values);
     Ok(Match {
         p2p,
         p2p_reverse,
@@ -671,11 +672,6 @@ fn sample_vertices(mesh: &TriMesh, count: usize) -> Option<Vec<u32>> {
     Some(out)
 }
 
-/// The descriptor times of a shape's spectrum (units of 1/λ₁), for reports.
-pub fn descriptor_times(values: &[f64], count: usize) -> Vec<f64> {
-    diffusion_times(values, count)
-}
-
 /// For each input vertex, its first vertex in the prepared mesh (None: dropped).
 pub fn input_to_prepared(p: &crate::mesh::Prepared) -> Vec<Option<u32>> {
     let mut out = vec![None; p.input_vertices];
@@ -699,33 +695,4 @@ pub fn map_to_input(
         .iter()
         .map(|v| v.map_or(-1, |v| from.vertex_origin[map[v as usize] as usize] as i64))
         .collect()
-}
-
-/// A map in the input files' numbering (entries −1 or input vertices of the source) in the
-/// prepared meshes' numbering: −1 where the source or target vertex was dropped.
-pub fn map_from_input(
-    map: &[i64],
-    source: &crate::mesh::Prepared,
-    target: &crate::mesh::Prepared,
-) -> Result<Vec<i64>> {
-    if map.len() != target.input_vertices {
-        return Err(Error::InvalidRequest(format!(
-            "the map has {} entries but the target has {} vertices",
-            map.len(),
-            target.input_vertices
-        )));
-    }
-    let to_source = input_to_prepared(source);
-    Ok(target
-        .vertex_origin
-        .iter()
-        .map(|&o| {
-            let s = map[o as usize];
-            if s < 0 || s as usize >= to_source.len() {
-                -1
-            } else {
-                to_source[s as usize].map_or(-1, |v| v as i64)
-            }
-        })
-        .collect())
 }
