@@ -120,10 +120,19 @@ pub fn write_npy(path: &Path, shape: &[usize], value: impl Fn(usize) -> f64) -> 
 
 /// Writes indices as a 1-D little-endian uint32 `.npy`, atomically.
 pub fn write_npy_indices(path: &Path, values: &[u32]) -> Result<()> {
+    write_npy_vector(path, "<u4", values.iter().map(|v| v.to_le_bytes()))
+}
+
+/// A 1-D `.npy` of `descr` from its elements' little-endian bytes, atomically.
+fn write_npy_vector<const W: usize>(
+    path: &Path,
+    descr: &str,
+    values: impl ExactSizeIterator<Item = [u8; W]>,
+) -> Result<()> {
     write_atomic(path, |w| {
-        w.write_all(&npy_header_of(&[values.len()], "<u4"))?;
+        w.write_all(&npy_header_of(&[values.len()], descr))?;
         for v in values {
-            w.write_all(&v.to_le_bytes())?;
+            w.write_all(&v)?;
         }
         Ok(())
     })
@@ -195,13 +204,7 @@ pub fn read_npy(path: &Path) -> Result<(Vec<usize>, Vec<f64>)> {
 
 /// Writes a 1-D little-endian int64 `.npy` (a vertex map), atomically.
 pub fn write_npy_i64(path: &Path, values: &[i64]) -> Result<()> {
-    write_atomic(path, |w| {
-        w.write_all(&npy_header_of(&[values.len()], "<i8"))?;
-        for v in values {
-            w.write_all(&v.to_le_bytes())?;
-        }
-        Ok(())
-    })
+    write_npy_vector(path, "<i8", values.iter().map(|v| v.to_le_bytes()))
 }
 
 /// Reads a 1-D integer `.npy` (int64, int32, uint32 or uint64, little-endian) as i64: vertex

@@ -6,7 +6,7 @@
 
 use crate::error::{Error, Result};
 use crate::geodesic::HeatGeodesics;
-use crate::mesh::{TriMesh, dot, sub};
+use crate::mesh::{TriMesh, dot, sub, vertex_principal_axes};
 use serde::Serialize;
 
 /// Thresholds of the reported shares.
@@ -144,23 +144,11 @@ pub fn mirror_map(mesh: &TriMesh) -> Option<(Vec<u32>, f64)> {
         return None;
     }
     let p = &mesh.positions;
-    let centre = [0, 1, 2].map(|d| p.iter().map(|x| x[d]).sum::<f64>() / n as f64);
-    let mut cov = nalgebra::Matrix3::<f64>::zeros();
-    for x in p {
-        let r = sub(*x, centre);
-        for i in 0..3 {
-            for j in 0..3 {
-                cov[(i, j)] += r[i] * r[j];
-            }
-        }
-    }
-    let eig = cov.symmetric_eigen();
+    let (centre, axes) = vertex_principal_axes(p);
     let grid = Grid::new(p);
     let scale = mesh.area().sqrt();
     let mut best: Option<(Vec<u32>, f64)> = None;
-    for axis in 0..3 {
-        let a = eig.eigenvectors.column(axis);
-        let normal = [a[0], a[1], a[2]];
+    for normal in axes {
         let mut map = Vec::with_capacity(n);
         let mut misfit = 0.0;
         for x in p {

@@ -168,7 +168,6 @@ impl IntrinsicTriangulation {
         let (h, t) = (h as usize, t as usize);
         let (h1, t1) = (self.next[h] as usize, self.next[t] as usize);
         let (h2, t2) = (self.next[h1] as usize, self.next[t1] as usize);
-        let (a, b) = (self.tail[h], self.tail[t]);
         let (c, d) = (self.tail[h2], self.tail[t2]);
         if c == d {
             return false;
@@ -193,7 +192,6 @@ impl IntrinsicTriangulation {
         self.tail[t] = c;
         self.length[h] = new_length;
         self.length[t] = new_length;
-        let _ = (a, b);
         self.flips += 1;
         true
     }

@@ -201,6 +201,31 @@ pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     ]
 }
 
+/// The centroid of a set of points and their principal axes (unit, largest spread first):
+/// the eigenvectors of `Σ (p − c)(p − c)ᵀ`, unweighted (the renderer's view uses the
+/// area-weighted, signed axes of the surface instead).
+pub(crate) fn vertex_principal_axes(positions: &[[f64; 3]]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let n = positions.len().max(1);
+    let centre = [0, 1, 2].map(|d| positions.iter().map(|x| x[d]).sum::<f64>() / n as f64);
+    let mut cov = nalgebra::Matrix3::<f64>::zeros();
+    for x in positions {
+        let r = sub(*x, centre);
+        for i in 0..3 {
+            for j in 0..3 {
+                cov[(i, j)] += r[i] * r[j];
+            }
+        }
+    }
+    let eig = cov.symmetric_eigen();
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let axes = order.map(|a| {
+        let v = eig.eigenvectors.column(a);
+        [v[0], v[1], v[2]]
+    });
+    (centre, axes)
+}
+
 pub(crate) fn norm(a: [f64; 3]) -> f64 {
     dot(a, a).sqrt()
 }

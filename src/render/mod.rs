@@ -689,29 +689,13 @@ pub fn correspondence_picture(
 /// Each vertex's position along the mesh's principal axes (largest extent first), scaled to
 /// [0.15, 0.95] per axis: a smooth colouring that is the same however the mesh is placed.
 fn position_colours(mesh: &TriMesh) -> Vec<[f32; 3]> {
-    let n = mesh.num_vertices().max(1);
-    let p = &mesh.positions;
-    let centre = [0, 1, 2].map(|d| p.iter().map(|x| x[d]).sum::<f64>() / n as f64);
-    let mut cov = nalgebra::Matrix3::<f64>::zeros();
-    for x in p {
-        let r = [x[0] - centre[0], x[1] - centre[1], x[2] - centre[2]];
-        for i in 0..3 {
-            for j in 0..3 {
-                cov[(i, j)] += r[i] * r[j];
-            }
-        }
-    }
-    let eig = cov.symmetric_eigen();
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-    let coords: Vec<[f64; 3]> = p
+    let (centre, axes) = crate::mesh::vertex_principal_axes(&mesh.positions);
+    let coords: Vec<[f64; 3]> = mesh
+        .positions
         .iter()
         .map(|x| {
-            let r = [x[0] - centre[0], x[1] - centre[1], x[2] - centre[2]];
-            order.map(|a| {
-                let v = eig.eigenvectors.column(a);
-                r[0] * v[0] + r[1] * v[1] + r[2] * v[2]
-            })
+            let r = crate::mesh::sub(*x, centre);
+            axes.map(|a| crate::mesh::dot(r, a))
         })
         .collect();
     let lo = [0, 1, 2].map(|d| coords.iter().map(|c| c[d]).fold(f64::INFINITY, f64::min));
