@@ -6,9 +6,11 @@
 //! geodesic centre of three landmarks, the directions towards them turn one way or the other
 //! about the outward normal, and a map that preserves orientation keeps that sense for every
 //! triple.
-//! The best assignment is searched twice, once requiring the triples' senses to agree
-//! (orientation-preserving) and once to disagree (reversing); the preserving one is used,
-//! and the two scores say how symmetric the pair is and how clear the decision was.
+//!
+//! [`candidate_assignments`] gives the best orientation-preserving assignments (the caller
+//! picks among them by the map each seeds); [`LandmarkMatch::new`] reports the one taken,
+//! with the best orientation-reversing assignment's score beside it, which says how
+//! symmetric the pair is, and the share of its clear triples that agree.
 
 use serde::Serialize;
 
@@ -37,8 +39,7 @@ pub struct LandmarkMatch {
     pub preserving_score: f64,
     /// Score of the best orientation-reversing assignment.
     pub reversing_score: f64,
-    /// Triples whose sense was clear on both shapes, and how many of them agreed, in the
-    /// chosen assignment.
+    /// Triples of the chosen assignment whose sense was clear on both shapes.
     pub triples_clear: usize,
     /// The preserving assignment's share of clear triples that agree (1: all).
     pub triples_agreeing: f64,
@@ -60,7 +61,8 @@ const DISTANCE_LIMIT: f64 = 0.35;
 const DISTANCE_FLOOR: f64 = 0.1;
 /// Signature distance at which a match's own term reaches zero.
 const SIGNATURE_SCALE: f64 = 1.5;
-/// |sin| below which a triple's sense is not trusted (directions nearly parallel).
+/// Handedness (the signed area of the triangle of unit directions, up to ~1.3) below which a
+/// triple's sense is not trusted: two of its directions nearly coincide.
 const CLEAR_SENSE: f64 = 0.3;
 /// Weight of a triple's handedness against a pair's distance consistency.
 const SENSE_WEIGHT: f64 = 0.5;
