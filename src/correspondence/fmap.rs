@@ -152,7 +152,7 @@ fn p2p_among(
 }
 
 /// For each row of `queries`, the index of the nearest row of `points` (Euclidean): tiles of
-/// [`QUERY_TILE`] × [`POINT_TILE`] products `‖p‖² − 2q·p` that stay in cache, the queries
+/// 128 × 1024 products `‖p‖² − 2q·p` that stay in cache, the queries
 /// split over the cores. The products are f32 (twice the f64 rate; ranking neighbours needs
 /// no more: the embeddings' coordinates are O(1) and ties closer than 1e-6 are arbitrary
 /// either way).

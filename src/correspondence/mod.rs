@@ -4,7 +4,7 @@
 //!    lowest eigenpairs, area-normalised; scale-free descriptors (the ADF at several t and
 //!    the wave kernel signature); its landmarks — ADF maxima at t = 1/4 — with their geodesic
 //!    distances (heat method) and the handedness of their triples.
-//! 2. Landmarks matched ([`landmarks::match_landmarks`]) by ADF signature, distance
+//! 2. Landmarks matched ([`landmarks::candidate_assignments`]) by ADF signature, distance
 //!    consistency and handedness: left and right are decided explicitly.
 //! 3. A functional map fitted to the descriptors and to heat kernels around the matched
 //!    landmarks (which carry the orientation), commuting with the Laplacians

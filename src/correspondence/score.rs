@@ -137,7 +137,7 @@ fn distances_between(geodesics: &HeatGeodesics, pairs: &[(u32, u32)]) -> Result<
 
 /// The source's mirror map (each vertex's nearest vertex to its reflection) through the
 /// best of the three planes through the area centroid normal to the principal axes, with
-/// its mean misfit ÷ √area; None where no plane fits within [`MIRROR_FIT`].
+/// its mean misfit ÷ √area; None where no plane fits within 0.02 (mean, ÷ √area).
 pub fn mirror_map(mesh: &TriMesh) -> Option<(Vec<u32>, f64)> {
     let n = mesh.num_vertices();
     if n < 4 {
