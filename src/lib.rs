@@ -60,6 +60,7 @@ pub mod operator;
 pub mod output;
 pub mod pipeline;
 pub mod progress;
+mod random;
 pub mod reeb;
 pub mod render;
 pub mod skeleton;

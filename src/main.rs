@@ -250,11 +250,24 @@ enum Command {
     },
     /// Write a generated mesh (for tests and benchmarks) as OBJ.
     Generate {
-        /// Which shape.
+        /// Which shape (`subdivided`: the mesh given by --from).
         shape: Shape,
-        /// Icosphere subdivision level / grid cells per side / torus segments.
+        /// Icosphere subdivision level / grid cells per side / torus segments / midpoint
+        /// subdivisions of --from.
         #[arg(long, default_value_t = 5)]
         level: usize,
+        /// The mesh to subdivide (shape `subdivided`).
+        #[arg(long)]
+        from: Option<PathBuf>,
+        /// Move every coordinate by a uniform random amount of this size (mesh units).
+        #[arg(long, default_value_t = 0.0)]
+        jitter: f64,
+        /// Renumber the vertices and reorder the faces at random.
+        #[arg(long)]
+        shuffle: bool,
+        /// Seed of --jitter and --shuffle.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
         /// Output file (.obj).
         #[arg(long)]
         out: PathBuf,
@@ -266,6 +279,7 @@ enum Shape {
     Icosphere,
     Square,
     Torus,
+    Subdivided,
 }
 
 /// Exit code after Ctrl-C or SIGTERM (the shell's 128 + SIGINT).
@@ -464,12 +478,44 @@ fn run(cli: Cli) -> Result<()> {
             &common,
         ),
         Command::Demo { out, common } => cli::demo::run(&out, &common),
-        Command::Generate { shape, level, out } => {
-            let m = match shape {
-                Shape::Icosphere => mesh::icosphere(level as u32),
-                Shape::Square => mesh::grid_square(level),
-                Shape::Torus => mesh::torus(1.0, 0.4, 3 * level, level),
+        Command::Generate {
+            shape,
+            level,
+            from,
+            jitter,
+            shuffle,
+            seed,
+            out,
+        } => {
+            if !(jitter.is_finite() && jitter >= 0.0) {
+                return Err(adf::Error::InvalidRequest(format!(
+                    "--jitter {jitter}: must be a finite amount ≥ 0"
+                )));
+            }
+            let mut m = match (shape, from) {
+                (Shape::Icosphere, None) => mesh::icosphere(level as u32),
+                (Shape::Square, None) => mesh::grid_square(level),
+                (Shape::Torus, None) => mesh::torus(1.0, 0.4, 3 * level, level),
+                (Shape::Subdivided, Some(path)) => {
+                    mesh::subdivided(&mesh::load(&path)?, level as u32)
+                }
+                (Shape::Subdivided, None) => {
+                    return Err(adf::Error::InvalidRequest(
+                        "generate subdivided needs --from MESH".into(),
+                    ));
+                }
+                (_, Some(_)) => {
+                    return Err(adf::Error::InvalidRequest(
+                        "--from is for `generate subdivided` only".into(),
+                    ));
+                }
             };
+            if jitter > 0.0 {
+                m = mesh::jittered(&m, jitter, seed);
+            }
+            if shuffle {
+                m = mesh::shuffled(&m, seed);
+            }
             output::write_obj(&out, &m)?;
             eprintln!(
                 "wrote {} ({} vertices, {} faces)",

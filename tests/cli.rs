@@ -794,3 +794,64 @@ fn a_gpu_lost_mid_solve_is_a_clear_error_not_a_hang() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+#[test]
+fn generate_jitters_shuffles_and_subdivides() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let plain = path("plain.obj");
+    let moved = path("moved.obj");
+    assert!(
+        adf(&["generate", "icosphere", "--level", "2", "--out", &plain])
+            .status
+            .success()
+    );
+    let o = adf(&[
+        "generate",
+        "icosphere",
+        "--level",
+        "2",
+        "--jitter",
+        "1e-9",
+        "--shuffle",
+        "--out",
+        &moved,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let a = stdout_json(&adf(&["info", &plain, "--json"]));
+    let b = stdout_json(&adf(&["info", &moved, "--json"]));
+    assert_eq!(a["vertices"], b["vertices"]);
+    assert_eq!(b["genus"], 0);
+    assert_ne!(
+        std::fs::read_to_string(&plain).unwrap(),
+        std::fs::read_to_string(&moved).unwrap()
+    );
+    let fine = path("fine.obj");
+    let o = adf(&[
+        "generate",
+        "subdivided",
+        "--from",
+        &spot(),
+        "--level",
+        "1",
+        "--out",
+        &fine,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let f = stdout_json(&adf(&["info", &fine, "--json"]));
+    assert_eq!(f["faces"], 4 * 5856);
+    assert_eq!(f["euler"], 2);
+    // Wrong combinations are refused with a message naming the argument.
+    let o = adf(&["generate", "subdivided", "--out", &path("x.obj")]);
+    assert_eq!(o.status.code(), Some(4));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--from"));
+    let o = adf(&[
+        "generate",
+        "icosphere",
+        "--jitter=-1",
+        "--out",
+        &path("x.obj"),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--jitter"));
+}

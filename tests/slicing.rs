@@ -96,15 +96,56 @@ fn assert_same_values(a: &Eigenpairs, b: &Eigenpairs) {
     }
 }
 
-#[test]
-fn sphere_clusters_to_l_30_complete_at_k_1000() {
-    let op = LaplaceBeltrami::new(&mesh::icosphere(5), MassKind::Lumped).unwrap();
-    let k = 1000;
-    let pairs = solve(&op, k, EigenOptions::default());
+/// Slicing delivered its pairs from slices, with no fallback to one band.
+fn assert_sliced_without_fallback(pairs: &Eigenpairs) {
     assert!(
         !pairs.stats.slices.is_empty(),
-        "k = 1000 is sliced by default"
+        "not sliced: {}",
+        pairs.stats.method
     );
+    let report = pairs.stats.slicing.as_ref().expect("a slicing report");
+    assert!(report.fallback.is_none(), "{report:?}");
+    assert!(report.repairs.iter().all(|r| r.repaired), "{report:?}");
+}
+
+/// The icosphere of `level` jittered by `amplitude` and renumbered: the same sphere as
+/// another program would write it, its clusters no longer exactly degenerate.
+fn jittered_sphere(level: u32, amplitude: f64) -> LaplaceBeltrami {
+    let m = mesh::shuffled(&mesh::jittered(&mesh::icosphere(level), amplitude, 5), 6);
+    LaplaceBeltrami::new(&m, MassKind::Lumped).unwrap()
+}
+
+#[test]
+fn jittered_and_renumbered_spheres_slice_and_match_the_single_band() {
+    // Jitter from the last bits (1e-15) to 1e-6, each sphere renumbered, at k = 600 in
+    // narrow slices (10 of them, so more boundaries meet the clusters): every one sliced
+    // with its counts met, orthonormal to 1e-10; the extremes also against one band.
+    let k = 600;
+    for amplitude in [1e-15, 1e-12, 1e-9, 1e-6] {
+        let op = jittered_sphere(5, amplitude);
+        let options = EigenOptions {
+            slice_pairs: 60,
+            ..sliced(Vec::new())
+        };
+        let pairs = solve(&op, k, options);
+        assert_sliced_without_fallback(&pairs);
+        assert!(pairs.stats.slices.len() >= 8, "jitter {amplitude:e}");
+        assert_counts_consistent(&pairs, k);
+        assert_sound(&op, &pairs);
+        if amplitude == 1e-15 || amplitude == 1e-6 {
+            assert_same_values(&pairs, &solve(&op, k, single()));
+        }
+    }
+}
+
+#[test]
+fn sphere_clusters_to_l_30_complete_at_k_1500() {
+    // Jittered in the last bits and renumbered (the sphere another program writes): its
+    // clusters split by ~1e-13, and every slice boundary between them must still hold.
+    let op = jittered_sphere(5, 1e-12);
+    let k = 1500;
+    let pairs = solve(&op, k, EigenOptions::default());
+    assert_sliced_without_fallback(&pairs);
     assert_counts_consistent(&pairs, k);
     assert_sound(&op, &pairs);
     // Cluster l = the 2l+1 values from l² on: their spread is well below the gaps that

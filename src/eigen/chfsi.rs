@@ -678,8 +678,10 @@ impl<D: BlockDevice> FilteredSubspace<'_, D> {
             residual_seconds: t.residual,
             factor_nnz: 0,
             polished: false,
+            interval_restarts: 0,
             slices_at_once: 0,
             slices: Vec::new(),
+            slicing: None,
             iterative: Some(IterativeStats {
                 adapter: self.dev.adapter(),
                 upload_seconds: self.setup_seconds,

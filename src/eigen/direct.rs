@@ -13,6 +13,7 @@ use crate::progress::Progress;
 impl EigenSolver for ShiftInvertLanczos<'_> {
     fn solve(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
         with_threads(self.options.threads, || {
+            let mut slicing_report = None;
             // Slicing asks for k ≥ 5 slices of pairs and k < n/4: k is valid there, and
             // `solve_band` checks it otherwise.
             // (Its lowest slice factorises again if an earlier solve released the factor.)
@@ -22,10 +23,11 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
             {
                 self.set_shift(self.op.natural_shift());
                 let (op, options) = (self.op, self.options.clone());
-                if let Some(pairs) = slicing::solve(self, op, k, &options, progress)? {
-                    return Ok(pairs);
+                match slicing::solve(self, op, k, &options, progress)? {
+                    slicing::Sliced::Pairs(pairs) => return Ok(*pairs),
+                    // An inconsistency (a count not met): one band, which needs no counts.
+                    slicing::Sliced::Fallback(report) => slicing_report = Some(report),
                 }
-                // An inconsistency (a count not met): one band, which needs no counts.
             }
             if self.sigma > 0.0 && !self.solved_densely() {
                 let nnz = self.symbolic()?.len_val();
@@ -38,7 +40,10 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                         .and_then(|_| self.solve_band_try(k, k, progress));
                     self.filter = None;
                     match filtered {
-                        Ok(Some(pairs)) => return Ok(pairs),
+                        Ok(Some(mut pairs)) => {
+                            pairs.stats.slicing = slicing_report;
+                            return Ok(pairs);
+                        }
                         // Ctrl-C, or no memory for the basis: plain would meet the same.
                         Err(e @ (Error::Interrupted | Error::OutOfMemory(_))) => return Err(e),
                         // Fewer than k eigenvalues below the window's edge, or a filtered
@@ -49,7 +54,9 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                 self.set_shift(self.op.natural_shift());
             }
             self.ensure_factor_shown(progress)?;
-            self.solve_band(k, progress)
+            let mut pairs = self.solve_band(k, progress)?;
+            pairs.stats.slicing = slicing_report;
+            Ok(pairs)
         })
     }
 }

@@ -53,7 +53,10 @@ pub use base::residual::relative_residuals;
 pub use block::AdapterInfo;
 pub use chfsi::{FilteredSubspace, ITERATIVE_TOLERANCE_FLOOR, spectral_upper_bound};
 pub use lanczos::ShiftInvertLanczos;
-pub use pairs::{Backend, EigenOptions, EigenSolver, Eigenpairs, IterativeStats, SolveStats};
+pub use pairs::{
+    Backend, EigenOptions, EigenSolver, Eigenpairs, IterativeStats, SliceRepair, SlicingReport,
+    SolveStats,
+};
 pub use system::ShiftedSystem;
 
 use crate::error::Result;

@@ -102,6 +102,10 @@ pub struct SolveStats {
     pub factor_nnz: usize,
     /// Whether a final refined inverse-iteration step was needed to meet the tolerance.
     pub polished: bool,
+    /// Restarts a slice's band solve went on with k converged Ritz values because some lay
+    /// outside its interval: an eigenvalue of its own had not yet emerged in the basis.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub interval_restarts: usize,
     /// Slices solved side by side in a sliced solve (0 for one band); at 1 each is solved in
     /// the result's own free columns.
     #[serde(skip_serializing_if = "is_zero")]
@@ -109,6 +113,10 @@ pub struct SolveStats {
     /// The slices of a sliced solve (empty for one band).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub slices: Vec<SliceStats>,
+    /// What slicing did beyond the plan: slices repaired, or why it gave up for one band
+    /// (absent when slicing was not tried).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slicing: Option<SlicingReport>,
     /// Details of the iterative (gpu / cpu-iterative) backends.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub iterative: Option<IterativeStats>,
@@ -232,6 +240,32 @@ pub struct SliceStats {
     pub polished: bool,
     /// Seconds: factorisation and solve.
     pub seconds: f64,
+}
+
+/// What a sliced solve had to do beyond its plan of slices, for the JSON output: a slice
+/// that fails is repaired where it failed, and one band is the last resort.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct SlicingReport {
+    /// Slices that did not deliver their counted pairs at first, and what mended them.
+    pub repairs: Vec<SliceRepair>,
+    /// Why the pairs came from one band instead of slices (None: they came from slices).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fallback: Option<String>,
+}
+
+/// One slice's repair.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct SliceRepair {
+    /// The eigenvalue interval `(lo, hi]` that was repaired.
+    pub interval: [f64; 2],
+    /// Eigenvalues the inertia counts put in it.
+    pub count: usize,
+    /// What went wrong, e.g. "found 118 of 120 pairs in the interval".
+    pub problem: String,
+    /// What was done, e.g. "solved again with a basis sized for 180 pairs".
+    pub action: String,
+    /// Whether the repair delivered the interval's pairs.
+    pub repaired: bool,
 }
 
 /// Pairs per slice when none is given: a basis of 3× this stays cheap to orthogonalise.

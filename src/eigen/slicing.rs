@@ -30,7 +30,7 @@ use super::base::shifted::ShiftedFactor;
 use super::base::small_eigen::sym_eig_desc;
 use super::lanczos::ShiftInvertLanczos;
 pub use super::pairs::{DEFAULT_SLICE_PAIRS, SliceStats, Slicing};
-use super::pairs::{EigenOptions, Eigenpairs};
+use super::pairs::{EigenOptions, Eigenpairs, SliceRepair, SlicingReport};
 use crate::error::{Error, Result};
 use crate::operator::LaplaceBeltrami;
 use crate::progress::Progress;
@@ -102,20 +102,61 @@ struct Solved {
     residuals: Vec<f64>,
     /// Its pairs matched its count and are in the result.
     placed: bool,
+    /// Why its solve ended without pairs (an error other than Ctrl-C or memory).
+    failure: Option<String>,
     stats: super::SolveStats,
     seconds: f64,
 }
 
+impl Solved {
+    /// What went wrong with a slice of `(lo, hi]` owning `count` pairs that was not placed.
+    fn problem(&self, (lo, hi, count): (f64, f64, usize)) -> String {
+        match &self.failure {
+            Some(why) => format!("its solve failed: {why}"),
+            None => {
+                let inside = self.values.iter().filter(|&&v| v > lo && v <= hi).count();
+                format!(
+                    "found {inside} of its {count} pairs in ({lo:.6e}, {hi:.6e}] ({} values in all)",
+                    self.values.len()
+                )
+            }
+        }
+    }
+}
+
+/// Flips a repair's seed: another random start block than the first try's.
+const REPAIR_SEED: u64 = 0x9e37_79b9_7f4a_7c15;
+
+/// How a slice is solved: the first try, or a repair with a larger basis and a fresh start.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Attempt {
+    First,
+    Repair,
+}
+
+/// What a sliced solve gave.
+pub(crate) enum Sliced {
+    /// The k pairs, from slices (some perhaps repaired: see `stats.slicing`).
+    Pairs(Box<Eigenpairs>),
+    /// Slicing could not deliver them; the report says why, and the caller solves in one
+    /// band instead.
+    Fallback(SlicingReport),
+}
+
 /// The lowest k pairs by slicing; `band` is the single-band solver at the natural positive
-/// shift (its factor serves the first slice). `Ok(None)`: slicing met an inconsistency (a
-/// count not matched); the caller solves in one band instead.
+/// shift (its factor serves the first slice).
 pub(crate) fn solve(
     band: &mut ShiftInvertLanczos<'_>,
     op: &LaplaceBeltrami,
     k: usize,
     options: &EigenOptions,
     progress: &Progress,
-) -> Result<Option<Eigenpairs>> {
+) -> Result<Sliced> {
+    let mut report = SlicingReport::default();
+    let give_up = |mut report: SlicingReport, why: String| {
+        report.fallback = Some(why);
+        Ok(Sliced::Fallback(report))
+    };
     let s = slice_pairs(options);
     let n = op.n();
     // The result and one slice's basis, before any factorisation is made.
@@ -169,7 +210,11 @@ pub(crate) fn solve(
         counts.push(count_below(op, &symbolic, next, options)?);
     }
     let Some(last) = counts.iter().position(|&c| c >= k) else {
-        return Ok(None);
+        let (b, c) = (boundaries.last().unwrap(), counts.last().unwrap());
+        return give_up(
+            report,
+            format!("only {c} eigenvalues below λ = {b:.4e} after 40 extensions of the range"),
+        );
     };
     boundaries.truncate(last + 1);
     counts.truncate(last + 1);
@@ -271,6 +316,7 @@ pub(crate) fn solve(
                     Placement::Copy(&mut range),
                     threads,
                     options,
+                    Attempt::First,
                     progress,
                 )
             };
@@ -281,31 +327,84 @@ pub(crate) fn solve(
     let (mut vectors, solved) = match outcome {
         Ok(x) => x,
         Err(e @ (Error::Interrupted | Error::OutOfMemory(_))) => return Err(e),
-        // A slice that cannot be solved: one band instead.
-        Err(_) => return Ok(None),
+        // A slice's own failure comes back as an unplaced slice (repaired below); what is
+        // left is the whole solve's (a workspace that cannot be made).
+        Err(e) => return give_up(report, format!("the slices could not be run: {e}")),
     };
 
-    // 3. A slice whose pairs did not match its count has a boundary inside a cluster (its
-    //    computed eigenvalues fall on the wrong side of it by rounding): it is solved again
-    //    merged with its neighbour(s) across that boundary, so the cluster is inside one
-    //    interval. Rare (a boundary within 1e-6 of an eigenvalue), and then costs a solve.
+    // 3. Slices that did not deliver their counted pairs are repaired where they failed.
+    //    A slice with an eigenvalue next to a boundary (a cluster on it, whose computed
+    //    eigenvalues fall on either side by rounding) is merged with its neighbour across
+    //    it, so the cluster is inside one interval. Any other slice is solved again with a
+    //    larger basis from another start; if that too misses, it is merged with a neighbour.
+    //    One band is the last resort, and the report says why it ran.
     let mut solved = solved;
     let mut keep: Vec<bool> = vec![true; bounds.len()]; // boundary j survives
+    let mut why_merged: Vec<String> = vec![String::new(); bounds.len()];
     let near = |x: &Solved, b: f64| x.values.iter().any(|&v| (v - b).abs() <= 1e-6 * b.abs());
     for j in 1..slices {
         // An eigenvalue this close to a boundary may be a cluster split across it, even when
         // the counts happen to match: two bases of one eigenspace.
         if near(&solved[j - 1], bounds[j]) || near(&solved[j], bounds[j]) {
             keep[j] = false;
+            why_merged[j] = format!(
+                "an eigenvalue within 1e-6 of the boundary λ = {:.6e}",
+                bounds[j]
+            );
         }
     }
     for j in 1..=slices {
-        let unresolved =
-            !solved[j - 1].placed && (j == 1 || keep[j - 1]) && (j == slices || keep[j]);
-        if unresolved {
-            // A count not met with no eigenvalue near either boundary: a missed pair.
-            return Ok(None);
+        if solved[j - 1].placed || !keep[j - 1] || !keep[j] {
+            continue;
         }
+        let interval = (bounds[j - 1], bounds[j], below[j] - below[j - 1]);
+        let first_problem = solved[j - 1].problem(interval);
+        let (start, end) = (below[j - 1].min(k), below[j].min(k));
+        let mut columns = vectors.as_mut().subcols_mut(start, end - start);
+        let again = solve_interval(
+            op,
+            &symbolic,
+            interval,
+            (j == 1).then_some(&band),
+            Placement::Copy(&mut columns),
+            total_threads,
+            options,
+            Attempt::Repair,
+            progress,
+        )?;
+        let mut repair = SliceRepair {
+            interval: [interval.0, interval.1],
+            count: interval.2,
+            problem: first_problem,
+            action: format!(
+                "solved again with a basis sized for {} pairs, from another start",
+                interval.2 + 4 * guard(interval.2.max(8))
+            ),
+            repaired: again.placed,
+        };
+        if again.placed {
+            solved[j - 1] = again;
+        } else if slices > 1 {
+            // Merged with the slice above (the last one: below).
+            let boundary = if j < slices { j } else { j - 1 };
+            keep[boundary] = false;
+            why_merged[boundary] = format!(
+                "slice {j} missed its pairs twice ({}; then {})",
+                repair.problem,
+                again.problem(interval)
+            );
+            repair.action += "; it missed again, so it is merged with its neighbour (below)";
+        } else {
+            report.repairs.push(repair);
+            return give_up(
+                report,
+                format!(
+                    "the only slice missed its pairs twice ({})",
+                    again.problem(interval)
+                ),
+            );
+        }
+        report.repairs.push(repair);
     }
     if keep.iter().any(|&x| !x) {
         let merged_bounds: Vec<usize> = (0..bounds.len()).filter(|&j| keep[j]).collect();
@@ -331,10 +430,28 @@ pub(crate) fn solve(
                 Placement::Copy(&mut mine),
                 total_threads,
                 options,
+                Attempt::First,
                 progress,
             )?;
+            let interval = (bounds[a], bounds[b], below[b] - below[a]);
+            let reasons: Vec<&str> = (a + 1..b).map(|j| why_merged[j].as_str()).collect();
+            report.repairs.push(SliceRepair {
+                interval: [interval.0, interval.1],
+                count: interval.2,
+                problem: reasons.join("; "),
+                action: format!(
+                    "slices {}–{} merged into one interval and solved again",
+                    a + 1,
+                    b
+                ),
+                repaired: again.placed,
+            });
             if !again.placed {
-                return Ok(None);
+                let problem = again.problem(interval);
+                return give_up(
+                    report,
+                    format!("slices merged into one interval still missed its pairs: {problem}"),
+                );
             }
             solved[a] = again;
             for x in &mut solved[a + 1..b] {
@@ -355,11 +472,10 @@ pub(crate) fn solve(
     }
     let slices = bounds.len() - 1;
 
-    // 4. Pairs near each boundary come from two Krylov bases: a joint Rayleigh–Ritz makes
-    //    them M-orthonormal to rounding. Only those pairs are checked again: every other
-    //    one is as its slice checked it in f64 (interior slices scale their residuals by λ,
-    //    as the whole result does there), and checking all k again cost 2 s at k = 1000 on
-    //    163k vertices.
+    // 4. Neighbouring slices come from two Krylov bases: each is projected off the one
+    //    below, and the pairs next to each boundary, whose gap across it is smallest, are
+    //    M-orthonormalised together by a joint Rayleigh–Ritz. The projected pairs are
+    //    checked again (the lowest slice's are as it checked them in f64).
     let mut values = Vec::with_capacity(k);
     let mut residuals = Vec::with_capacity(k);
     for (j, part) in solved.iter().enumerate() {
@@ -369,6 +485,19 @@ pub(crate) fn solve(
     }
     let mut changed = vec![false; k];
     let mut scratch = Mat::<f64>::zeros(0, 0);
+    // Pairs of neighbouring slices are M-orthogonal only to about residual × λ / gap, and
+    // a slice whose pairs sit at λ/gap ≈ 14 from the next cluster left 1.5e-10 at a
+    // residual of 8e-11 (k = 1500 on a jittered 10k sphere): each slice is projected off
+    // the two below, which costs ~8·N·s² per boundary against the joint Rayleigh–Ritz of
+    // two whole slices' ~24·N·s². With one below, slices two apart measured 3e-11 there.
+    for j in 1..slices {
+        let lo = below[j.saturating_sub(2)].min(k);
+        let (mid, hi) = (below[j].min(k), below[j + 1].min(k));
+        if lo < mid && mid < hi {
+            project_off_below(op, &mut vectors, lo, mid, hi, &mut scratch);
+            changed[mid..hi].fill(true);
+        }
+    }
     for &b in &below[1..slices] {
         if b == 0 || b >= k {
             continue;
@@ -398,7 +527,13 @@ pub(crate) fn solve(
     }
     let worst = residuals.iter().cloned().fold(0.0, f64::max);
     if worst > options.tolerance {
-        return Ok(None);
+        return give_up(
+            report,
+            format!(
+                "pairs at slice boundaries reached residual {worst:.2e} after their joint Rayleigh–Ritz, not {:.1e}",
+                options.tolerance
+            ),
+        );
     }
     let (values, vectors, residuals) = sorted_pairs(values, vectors, residuals);
 
@@ -437,12 +572,28 @@ pub(crate) fn solve(
     stats.operator_applications = stats.slices.iter().map(|x| x.operator_applications).sum();
     stats.basis_size = stats.slices.iter().map(|x| x.basis_size).max().unwrap_or(0);
     stats.iterations = solved.iter().map(|p| p.stats.iterations).sum();
-    Ok(Some(Eigenpairs {
+    for (j, part) in solved.iter().enumerate() {
+        let extra = part.stats.interval_restarts;
+        if extra > 0 {
+            report.repairs.push(SliceRepair {
+                interval: [bounds[j], bounds[j + 1]],
+                count: below[j + 1] - below[j],
+                problem: "its converged Ritz values included one beyond the interval's end \
+                          (one of its own had not yet emerged)"
+                    .into(),
+                action: format!("iterated on for {extra} more restart(s) until it had"),
+                repaired: true,
+            });
+        }
+    }
+    stats.interval_restarts = solved.iter().map(|p| p.stats.interval_restarts).sum();
+    stats.slicing = Some(report);
+    Ok(Sliced::Pairs(Box::new(Eigenpairs {
         values,
         vectors,
         residuals,
         stats,
-    }))
+    })))
 }
 
 /// Where a slice's pairs go.
@@ -473,29 +624,52 @@ fn solve_interval(
     placement: Placement<'_, '_>,
     threads: usize,
     options: &EigenOptions,
+    attempt: Attempt,
     progress: &Progress,
 ) -> Result<Solved> {
     let t = Instant::now();
     let silent = progress.silent();
-    // The `count` pairs nearest the midpoint are exactly the interval's.
-    let sized = sized_for(count);
-    let mut placement = placement;
-    let mut run = |solver: &mut ShiftInvertLanczos<'_>| match &mut placement {
-        Placement::InPlace(work) => solver
-            .solve_band_into(count, sized, &silent, work.rb_mut())
-            .map(|(values, residuals, stats)| (values, residuals, None, stats)),
-        Placement::Copy(_) => solver
-            .solve_band_sized(count, sized, &silent)
-            .map(|p| (p.values, p.residuals, Some(p.vectors), p.stats)),
+    // The `count` pairs nearest the midpoint are exactly the interval's. A repair sizes the
+    // basis for three guards more (the pairs at the interval's ends converge faster the
+    // larger it is) and starts from another random block.
+    let sized = match attempt {
+        Attempt::First => sized_for(count),
+        Attempt::Repair => count + 4 * guard(count.max(8)),
     };
-    let (values, residuals, vectors, stats) = match first {
+    let options = &match attempt {
+        Attempt::First => options.clone(),
+        Attempt::Repair => EigenOptions {
+            seed: options.seed ^ REPAIR_SEED,
+            max_restarts: 2 * options.max_restarts,
+            ..options.clone()
+        },
+    };
+    let mut placement = placement;
+    let mut run = |solver: &mut ShiftInvertLanczos<'_>| {
+        solver.owning(Some((lo, hi)));
+        let r = match &mut placement {
+            Placement::InPlace(work) => solver
+                .solve_band_into(count, sized, &silent, work.rb_mut())
+                .map(|(values, residuals, stats)| (values, residuals, None, stats)),
+            Placement::Copy(_) => solver
+                .solve_band_sized(count, sized, &silent)
+                .map(|p| (p.values, p.residuals, Some(p.vectors), p.stats)),
+        };
+        solver.owning(None);
+        r
+    };
+    let outcome = match first {
         Some(band) => {
             let mut band = band.lock().unwrap();
+            let saved = band.options.clone();
+            band.options.seed = options.seed;
+            band.options.max_restarts = options.max_restarts;
             let r = band.tuned(threads, SLICE_TOLERANCE_FACTOR, &mut run);
+            band.options = saved;
             // The other slices have factors of their own: the band's is not needed again
             // (and is made anew if it is: a merged re-solve or a fallback to one band).
             band.release_factor();
-            r?
+            r
         }
         None => {
             let opts = EigenOptions {
@@ -503,17 +677,34 @@ fn solve_interval(
                 tolerance: SLICE_TOLERANCE_FACTOR * options.tolerance,
                 ..options.clone()
             };
-            run(&mut ShiftInvertLanczos::with_shift(
+            ShiftInvertLanczos::with_shift(
                 op,
                 opts,
                 -0.5 * (lo + hi),
                 Some(symbolic.clone()),
                 &silent,
-            )?
-            .into_slice())?
+            )
+            .and_then(|solver| run(&mut solver.into_slice()))
+        }
+    };
+    let (values, residuals, vectors, stats) = match outcome {
+        Ok(x) => x,
+        Err(e @ (Error::Interrupted | Error::OutOfMemory(_))) => return Err(e),
+        // Any other failure is the slice's to be repaired, not the whole solve's.
+        Err(e) => {
+            return Ok(Solved {
+                values: Vec::new(),
+                residuals: Vec::new(),
+                placed: false,
+                failure: Some(e.to_string()),
+                stats: Default::default(),
+                seconds: t.elapsed().as_secs_f64(),
+            });
         }
     };
     // Exactly `count` pairs were asked for: they are the interval's when all lie in it.
+    #[cfg(test)]
+    let values = tests::injected_miss(options.seed, attempt, (lo, hi), values);
     let placed = values.len() == count && values.iter().all(|&x| x > lo && x <= hi);
     if let (true, Placement::Copy(out), Some(vectors)) = (placed, &mut placement, &vectors) {
         let width = out.ncols().min(count);
@@ -526,6 +717,7 @@ fn solve_interval(
         values,
         residuals,
         placed,
+        failure: None,
         stats,
         seconds: t.elapsed().as_secs_f64(),
     })
@@ -581,6 +773,7 @@ fn solve_in_place(
             Placement::InPlace(work.as_mut().subcols_mut(start, total - start)),
             threads,
             options,
+            Attempt::First,
             progress,
         )?;
         solved[j - 1] = Some(part);
@@ -705,6 +898,48 @@ fn run_jobs<T: Send>(
     }
 }
 
+/// Columns `mid..hi` of `x` (a slice's pairs) made M-orthogonal to columns `lo..mid` (the
+/// slices below's): `X₂ ← X₂ − X₁ (X₁ᵀ M X₂)`. The corrections are ~1e-10, so the norms move
+/// by ~1e-20 and need no new normalisation; `scratch` holds `M X₂`.
+fn project_off_below(
+    op: &LaplaceBeltrami,
+    x: &mut Mat<f64>,
+    lo: usize,
+    mid: usize,
+    hi: usize,
+    scratch: &mut Mat<f64>,
+) {
+    let n = op.n();
+    let m = hi - mid;
+    if scratch.ncols() < m {
+        *scratch = Mat::<f64>::zeros(n, m);
+    }
+    let mut mass_high = scratch.as_mut().subcols_mut(0, m);
+    let (low, high) = x
+        .as_mut()
+        .subcols_mut(lo, hi - lo)
+        .split_at_col_mut(mid - lo);
+    mass_apply(&op.mass, high.rb(), mass_high.rb_mut());
+    let par = parallelism(0);
+    let mut overlap = Mat::<f64>::zeros(mid - lo, m);
+    faer::linalg::matmul::matmul(
+        overlap.as_mut(),
+        faer::Accum::Replace,
+        low.rb().transpose(),
+        mass_high.rb(),
+        1.0,
+        par,
+    );
+    faer::linalg::matmul::matmul(
+        high,
+        faer::Accum::Add,
+        low.rb(),
+        overlap.as_ref(),
+        -1.0,
+        par,
+    );
+}
+
 /// Columns `lo..hi` of `x` (pairs from two neighbouring slices) M-orthonormalised together
 /// and replaced by the Ritz vectors of L on their span; `scratch` (N × 2m at least, kept
 /// between boundaries) holds `[M·B, L·B]`, so one product with B gives both projections.
@@ -745,4 +980,155 @@ fn joint_rayleigh_ritz(
     let transform = &t * &w;
     restart_in_place(block, transform.as_ref(), m, parallelism(0));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eigen::lanczos::tests::sphere_10k;
+    use crate::eigen::pairs::EigenSolver;
+    use std::collections::HashMap;
+    use std::sync::Mutex;
+
+    /// Slice solves made to miss a pair, keyed by the solve's seed (each test its own, as
+    /// tests run side by side): an interval and attempt listed loses its last pair, as a
+    /// Krylov basis that had not yet found one of its pairs would.
+    type Misses = HashMap<u64, Vec<([f64; 2], Attempt)>>;
+    static MISSES: Mutex<Option<Misses>> = Mutex::new(None);
+
+    pub(super) fn injected_miss(
+        seed: u64,
+        attempt: Attempt,
+        (lo, hi): (f64, f64),
+        mut values: Vec<f64>,
+    ) -> Vec<f64> {
+        let plan = MISSES.lock().unwrap();
+        let seed = match attempt {
+            Attempt::First => seed,
+            Attempt::Repair => seed ^ REPAIR_SEED,
+        };
+        let listed = plan
+            .as_ref()
+            .and_then(|p| p.get(&seed))
+            .is_some_and(|l| l.iter().any(|&(i, a)| i == [lo, hi] && a == attempt));
+        if listed {
+            values.pop();
+        }
+        values
+    }
+
+    fn plan(seed: u64, misses: Vec<([f64; 2], Attempt)>) {
+        MISSES
+            .lock()
+            .unwrap()
+            .get_or_insert_with(HashMap::new)
+            .insert(seed, misses);
+    }
+
+    fn sliced_solve(op: &LaplaceBeltrami, k: usize, seed: u64) -> Eigenpairs {
+        let options = EigenOptions {
+            seed,
+            slicing: Slicing::On,
+            slice_pairs: 60,
+            ..Default::default()
+        };
+        let mut solver = ShiftInvertLanczos::new(op, options, &Progress::hidden()).unwrap();
+        solver.solve(k, &Progress::hidden()).unwrap()
+    }
+
+    fn assert_matches(a: &Eigenpairs, b: &Eigenpairs) {
+        assert_eq!(a.len(), b.len());
+        let l1 = b.values[1];
+        for (x, y) in a.values.iter().zip(&b.values) {
+            assert!((x - y).abs() <= 1e-10 * y.abs().max(l1), "{x} against {y}");
+        }
+        assert!(a.max_residual() <= 1e-8);
+    }
+
+    /// A slice that misses a pair is solved again on its own, with a larger basis from
+    /// another start, and the report says so; no fallback to one band.
+    #[test]
+    fn a_slice_that_misses_a_pair_is_solved_again_on_its_own() {
+        let op = sphere_10k();
+        let k = 300;
+        let reference = sliced_solve(&op, k, 11);
+        assert!(reference.stats.slices.len() >= 4);
+        let report = reference.stats.slicing.as_ref().unwrap();
+        assert!(
+            report.fallback.is_none() && report.repairs.is_empty(),
+            "{report:?}"
+        );
+        // The third slice misses one of its pairs at first.
+        let inside = reference.stats.slices[2].interval;
+        plan(12, vec![(inside, Attempt::First)]);
+        let repaired = sliced_solve(&op, k, 12);
+        let report = repaired.stats.slicing.as_ref().unwrap();
+        assert!(report.fallback.is_none(), "{report:?}");
+        assert_eq!(report.repairs.len(), 1, "{report:?}");
+        let repair = &report.repairs[0];
+        assert!(
+            repair.repaired && repair.action.contains("solved again"),
+            "{repair:?}"
+        );
+        assert!(repair.problem.contains("found"), "{repair:?}");
+        assert_eq!(repair.interval, inside);
+        assert_eq!(repaired.stats.slices.len(), reference.stats.slices.len());
+        assert_matches(&repaired, &reference);
+    }
+
+    /// A slice that misses twice is merged with its neighbour and solved as one interval.
+    #[test]
+    fn a_slice_that_misses_twice_is_merged_with_its_neighbour() {
+        let op = sphere_10k();
+        let k = 300;
+        let reference = sliced_solve(&op, k, 21);
+        let inside = reference.stats.slices[1].interval;
+        plan(
+            22,
+            vec![(inside, Attempt::First), (inside, Attempt::Repair)],
+        );
+        let repaired = sliced_solve(&op, k, 22);
+        let report = repaired.stats.slicing.as_ref().unwrap();
+        assert!(report.fallback.is_none(), "{report:?}");
+        assert_eq!(report.repairs.len(), 2, "{report:?}");
+        assert!(!report.repairs[0].repaired && report.repairs[0].action.contains("merged"));
+        assert!(report.repairs[1].repaired && report.repairs[1].action.contains("merged"));
+        // One slice fewer, and the merged one spans both.
+        assert_eq!(
+            repaired.stats.slices.len() + 1,
+            reference.stats.slices.len()
+        );
+        assert_eq!(
+            repaired.stats.slices[1].interval,
+            [inside[0], reference.stats.slices[2].interval[1]]
+        );
+        assert_matches(&repaired, &reference);
+    }
+
+    /// When every repair misses too, one band gives the pairs and the report says why.
+    #[test]
+    fn a_fallback_to_one_band_is_reported_with_its_reason() {
+        let op = sphere_10k();
+        let k = 300;
+        let reference = sliced_solve(&op, k, 31);
+        // The last slice misses, misses again, and merged with the slice below it misses
+        // too.
+        let slices = &reference.stats.slices;
+        let last = slices[slices.len() - 1].interval;
+        let merged = [slices[slices.len() - 2].interval[0], last[1]];
+        plan(
+            32,
+            vec![
+                (last, Attempt::First),
+                (last, Attempt::Repair),
+                (merged, Attempt::First),
+            ],
+        );
+        let banded = sliced_solve(&op, k, 32);
+        assert!(banded.stats.slices.is_empty(), "{}", banded.stats.method);
+        let report = banded.stats.slicing.as_ref().unwrap();
+        let why = report.fallback.as_deref().unwrap();
+        assert!(why.contains("merged"), "{why}");
+        assert_matches(&banded, &reference);
+    }
 }

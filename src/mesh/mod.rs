@@ -19,7 +19,7 @@ mod topology;
 mod winding;
 pub use clean::{Component, Components, Prepared};
 
-pub use generate::{grid_square, icosphere, torus};
+pub use generate::{grid_square, icosphere, jittered, shuffled, subdivided, torus};
 pub use read::load;
 pub use topology::{ComponentSize, LISTED_COMPONENTS, MeshReport};
 pub use winding::winding_numbers;

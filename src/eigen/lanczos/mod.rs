@@ -47,6 +47,8 @@ pub struct ShiftInvertLanczos<'a> {
     pub(super) filter: Option<Filter>,
     /// Solving a slice of a sliced solve ([`Self::into_slice`]): a smooth start block.
     slice: bool,
+    /// The eigenvalue interval `(lo, hi]` a slice owns (see [`Self::owning`]).
+    interval: Option<(f64, f64)>,
 }
 
 impl<'a> ShiftInvertLanczos<'a> {
@@ -66,6 +68,7 @@ impl<'a> ShiftInvertLanczos<'a> {
             factor_seconds: 0.0,
             filter: None,
             slice: false,
+            interval: None,
         })
     }
 
@@ -90,6 +93,7 @@ impl<'a> ShiftInvertLanczos<'a> {
             factor_seconds: 0.0,
             filter: None,
             slice: false,
+            interval: None,
         };
         this.ensure_factor_shown(progress)?;
         Ok(this)
@@ -380,6 +384,37 @@ impl ShiftInvertLanczos<'_> {
         self
     }
 
+    /// Makes a band solve own the interval `(lo, hi]` (its k pairs are the inertia count
+    /// of it): it stops only when the k converged Ritz values nearest the shift all lie
+    /// inside. Without this, k converged values with one beyond the interval's edge end the
+    /// iteration while an eigenvalue of the interval's own has not yet emerged in the
+    /// basis, and the slice's count is not met.
+    pub(crate) fn owning(&mut self, interval: Option<(f64, f64)>) {
+        self.interval = interval;
+    }
+
+    /// How many of the leading (nearest the shift) Ritz values lie in the owned interval,
+    /// with a relative slack of [`OWNED_SLACK`] at its ends (a value that close is left to
+    /// the slicer, which merges slices across a boundary in a cluster).
+    fn leading_owned(&self, theta: &[f64]) -> usize {
+        let Some((lo, hi)) = self.interval else {
+            return theta.len();
+        };
+        let scale = if lo.is_finite() {
+            lo.abs().max(hi.abs())
+        } else {
+            hi.abs()
+        };
+        let slack = OWNED_SLACK * scale;
+        theta
+            .iter()
+            .take_while(|&&t| {
+                let lambda = 1.0 / t - self.sigma;
+                lambda > lo - slack && lambda <= hi + slack
+            })
+            .count()
+    }
+
     /// The k eigenpairs nearest −σ (for σ > 0: the lowest k) in one Krylov basis.
     pub(crate) fn solve_band(&mut self, k: usize, progress: &Progress) -> Result<Eigenpairs> {
         self.solve_band_sized(k, k, progress)
@@ -610,7 +645,8 @@ impl ShiftInvertLanczos<'_> {
                 if start < m && start >= first_check && since_check >= 4 {
                     since_check = 0;
                     let t = Instant::now();
-                    let ritz = Ritz::new(h.as_ref(), start, b, k, krylov_tol, self.filter);
+                    let mut ritz = Ritz::new(h.as_ref(), start, b, k, krylov_tol, self.filter);
+                    ritz.converged = ritz.converged.min(self.leading_owned(&ritz.theta));
                     stats.rayleigh_ritz_seconds += t.elapsed().as_secs_f64();
                     if ritz.converged >= k {
                         early = Some(ritz);
@@ -627,7 +663,15 @@ impl ShiftInvertLanczos<'_> {
                 converged,
             } = match early {
                 Some(r) => r,
-                None => Ritz::new(h.as_ref(), m_used, b, k, krylov_tol, self.filter),
+                None => {
+                    let mut ritz = Ritz::new(h.as_ref(), m_used, b, k, krylov_tol, self.filter);
+                    let owned = self.leading_owned(&ritz.theta);
+                    if ritz.converged >= k && owned < k {
+                        stats.interval_restarts += 1;
+                    }
+                    ritz.converged = ritz.converged.min(owned);
+                    ritz
+                }
             };
             // A full basis whose filtered Ritz values include fewer than k above the damped
             // range [−1, 1]: fewer than k eigenvalues lie below the window's edge.
@@ -728,6 +772,10 @@ struct Frame<'m> {
 type BandPairs = (Vec<f64>, Vec<f64>, SolveStats);
 
 /// Only a filtered solve (never a slice's) can end without its pairs.
+/// Relative distance from an owned interval's end within which a Ritz value counts as
+/// inside (the slicer's own test for a cluster on a boundary is 1e-6).
+const OWNED_SLACK: f64 = 1e-6;
+
 fn filter_without_window() -> Error {
     Error::Numerical("a filtered solve ended without its pairs outside the filtered path".into())
 }
