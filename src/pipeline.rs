@@ -231,6 +231,7 @@ impl EigenResult<'_> {
             "seconds": { "operator": self.seconds[0], "solve": self.seconds[1], "total": total_seconds },
             "solver": pairs.stats,
             "peak_rss_bytes": peak_rss_bytes(),
+            "machine": crate::eigen::machine_info(),
             "input": input_json(p),
         })
     }

@@ -67,6 +67,11 @@ fn eigen_writes_npy_and_a_json_summary() {
     for key in ["operator", "solve", "total"] {
         assert!(v["seconds"][key].as_f64().unwrap() >= 0.0, "seconds.{key}");
     }
+    // Every figure names the machine it came from.
+    let simd = v["machine"]["simd"].as_str().unwrap();
+    assert!(["AVX-512", "AVX2", "baseline"].contains(&simd), "{simd}");
+    assert!(v["machine"]["cores"].as_u64().unwrap() >= 1);
+    assert!(!v["machine"]["cpu"].as_str().unwrap().is_empty());
     let (shape, evals) = adf::output::read_npy(&out.join("evals.npy")).unwrap();
     assert_eq!(shape, vec![24]);
     // serde_json's default float parsing may differ from the text by one ulp.

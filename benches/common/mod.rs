@@ -1,6 +1,6 @@
 //! Helpers shared by the benchmarks.
 
-/// CPU model, cores and memory of this machine, for the benchmark tables.
+/// CPU model, SIMD level (as the solver's kernels use it), cores and memory of this machine, for the benchmark tables.
 pub fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
@@ -25,5 +25,6 @@ pub fn machine() -> String {
     let cores = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);
-    format!("{cpu}, {cores} cores, {:.0} GiB", mem / 1048576.0)
+    let simd = adf::eigen::machine_info().simd;
+    format!("{cpu}, {simd}, {cores} cores, {:.0} GiB", mem / 1048576.0)
 }

@@ -48,7 +48,7 @@ pub mod slicing;
 mod system;
 
 pub(crate) use base::machine::available_cores;
-pub use base::machine::limit_heap_retention;
+pub use base::machine::{MachineInfo, limit_heap_retention, machine_info};
 pub use base::residual::relative_residuals;
 pub use block::AdapterInfo;
 pub use chfsi::{FilteredSubspace, ITERATIVE_TOLERANCE_FLOOR, spectral_upper_bound};

@@ -157,3 +157,35 @@ pub fn limit_heap_retention() {
         libc::mallopt(libc::M_TRIM_THRESHOLD, 128 * 1024);
     }
 }
+
+/// The machine a figure came from: CPU model, the widest SIMD the solver's kernels use on
+/// it, and cores (AVX2 and AVX-512 machines differ by about 2× in the triangular solves).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct MachineInfo {
+    /// `model name` of /proc/cpuinfo ("unknown CPU" elsewhere).
+    pub cpu: String,
+    /// "AVX-512", "AVX2" (both with FMA) or "baseline".
+    pub simd: &'static str,
+    /// Cores available to this process.
+    pub cores: usize,
+}
+
+/// This machine, as [`MachineInfo`].
+pub fn machine_info() -> MachineInfo {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    MachineInfo {
+        cpu,
+        simd: super::trisolve::simd_name(),
+        cores: std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
+    }
+}

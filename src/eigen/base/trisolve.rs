@@ -827,6 +827,15 @@ enum Simd {
     Baseline,
 }
 
+/// The name of [`simd`]'s answer, for the machine descriptions of figures.
+pub(crate) fn simd_name() -> &'static str {
+    match simd() {
+        Simd::Avx512 => "AVX-512",
+        Simd::Avx2 => "AVX2",
+        Simd::Baseline => "baseline",
+    }
+}
+
 /// The widest of the sweeps' compiled variants this CPU runs.
 fn simd() -> Simd {
     #[cfg(target_arch = "x86_64")]
