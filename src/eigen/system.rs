@@ -40,6 +40,11 @@ impl ShiftedSystem {
             .collect()
     }
 
+    /// Entries of the triangular factor (what one solve streams twice: forward and back).
+    pub fn factor_nnz(&self) -> usize {
+        self.factor.nnz()
+    }
+
     /// The shift σ.
     pub fn shift(&self) -> f64 {
         self.sigma
