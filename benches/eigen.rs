@@ -1,5 +1,5 @@
 //! `cargo bench --bench eigen [-- [--no-scipy] [--threads-1] [--repeat N] [--baseline ADF]
-//! [FILTER…]]` (a FILTER is a part of a case's name, or `name:k`, e.g. `sphere163k:300`)
+//! [--large] [FILTER…]]` (a FILTER is a part of a case's name, or `name:k`, e.g. `sphere163k:300`)
 //!
 //! Times `adf eigen` (the CPU backend) on a 163,842-vertex icosphere (k = 100, 300, 1000 —
 //! the last sliced, and once more in one band as the comparison), the 435k-vertex dragon
@@ -12,6 +12,9 @@
 //! (ARPACK shift-invert, scipy `eigsh`, `sigma=-1e-8`, one thread) on the same
 //! discretisation, side by side, with ratios and the largest eigenvalue disagreement (not
 //! at k = 1000: ARPACK takes hours there). Prints one table and the machine it ran on.
+//! `--large` adds k = 100 on generated meshes of 655k, 2.62M and 10.5M vertices (spheres)
+//! and the dragon subdivided once (1.74M), with the peak memory per vertex: benchmarks of
+//! scale, not CI.
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -135,6 +138,7 @@ fn main() {
         .filter(|a| a != "--bench")
         .collect();
     let no_scipy = args.iter().any(|a| a == "--no-scipy");
+    let large = args.iter().any(|a| a == "--large");
     let single = args.iter().any(|a| a == "--threads-1");
     let value_of = |flag: &str| {
         args.iter()
@@ -187,7 +191,7 @@ fn main() {
         extra,
         anchor,
     };
-    let cases = [
+    let mut cases = vec![
         case("sphere163k", &sphere, 100, &[], true),
         case("sphere163k", &sphere, 300, &[], true),
         case("sphere163k", &sphere, 1000, &[], false),
@@ -195,6 +199,29 @@ fn main() {
         case("dragon435k", &dragon, 100, &[], true),
         case("psb161", &psb, 128, &[], true),
     ];
+    // `--large`: memory per vertex at scale (k = 100; generated once into
+    // target/bench-meshes, the 10M sphere's OBJ is ~0.9 GB). Minutes to an hour each.
+    if large {
+        let generated = |name: &str, make: &dyn Fn() -> adf::mesh::TriMesh| {
+            let path = dir.join(name);
+            if !path.exists() {
+                adf::output::write_obj(&path, &make()).unwrap();
+            }
+            path
+        };
+        let s8 = generated("icosphere8.obj", &|| adf::mesh::icosphere(8));
+        let s9 = generated("icosphere9.obj", &|| adf::mesh::icosphere(9));
+        cases.push(case("sphere655k", &s8, 100, &[], false));
+        cases.push(case("sphere2.6M", &s9, 100, &[], false));
+        if dragon.exists() {
+            let d4 = generated("dragon_1.74M.obj", &|| {
+                adf::mesh::subdivided(&adf::mesh::load(&dragon).unwrap(), 1)
+            });
+            cases.push(case("dragon1.74M", &d4, 100, &[], false));
+        }
+        let s10 = generated("icosphere10.obj", &|| adf::mesh::icosphere(10));
+        cases.push(case("sphere10M", &s10, 100, &[], false));
+    }
     let scipy = !no_scipy && scipy_available();
     println!("machine: {}", machine());
     println!(
@@ -303,6 +330,11 @@ fn main() {
         if !case.extra.is_empty() {
             line += &format!(" ({})", case.extra.join(" "));
         }
+        let vertices = ours["vertices"].as_f64().unwrap_or(f64::NAN);
+        line += &format!(
+            " [{:.2} KB/vertex]",
+            ours["peak_rss_bytes"].as_f64().unwrap_or(0.0) / vertices / 1e3
+        );
         println!("{line}");
         if repeat > 1 {
             println!("{:<17} | adf s over {repeat} runs: {lo:.2}–{hi:.2}", "");
