@@ -124,7 +124,11 @@ fn main() {
             .filter(|w| w[0] == "--k")
             .map(|w| w[1].parse().expect("--k K"))
             .collect();
-        if given.is_empty() { vec![100, 300] } else { given }
+        if given.is_empty() {
+            vec![100, 300]
+        } else {
+            given
+        }
     };
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     println!("machine: {}", common::machine());
@@ -229,7 +233,10 @@ fn main() {
         );
         println!(
             "  {:<22} {:>8.2} {:>14.2} {:>14.2}",
-            "factorisation", st.factor_seconds, f64::NAN, f64::NAN
+            "factorisation",
+            st.factor_seconds,
+            f64::NAN,
+            f64::NAN
         );
         println!(
             "  {:<22} {:>8.2} {:>14.2} {:>14.2}",

@@ -230,6 +230,14 @@ enum Command {
         /// Draw a skeleton (skel.json from `adf skeleton`).
         #[arg(long)]
         skeleton: Option<PathBuf>,
+        /// Draw a map between two shapes (.npy, int64, as `adf match --out` writes it: entry
+        /// j is the source vertex of target vertex j, −1 for none): MESH is the target,
+        /// coloured through the map, beside --source coloured by position.
+        #[arg(long, requires = "source", conflicts_with_all = ["eigenvector", "segments", "sheet", "skeleton"])]
+        map: Option<PathBuf>,
+        /// The source mesh of --map.
+        #[arg(long, requires = "map")]
+        source: Option<PathBuf>,
         #[command(flatten)]
         picture: PictureArgs,
         /// Output PNG.
@@ -461,22 +469,29 @@ fn run(cli: Cli) -> Result<()> {
             eigenvector,
             segments,
             skeleton,
+            map,
+            source,
             picture,
             out,
             solver,
             common,
-        } => cli::render::run(
-            &mesh,
-            &t,
-            sheet,
-            eigenvector,
-            segments.as_deref(),
-            skeleton.as_deref(),
-            &picture,
-            &out,
-            &solver,
-            &common,
-        ),
+        } => match (map, source) {
+            (Some(map), Some(source)) => {
+                cli::render::run_map(&mesh, &map, &source, &picture, &out, &common)
+            }
+            _ => cli::render::run(
+                &mesh,
+                &t,
+                sheet,
+                eigenvector,
+                segments.as_deref(),
+                skeleton.as_deref(),
+                &picture,
+                &out,
+                &solver,
+                &common,
+            ),
+        },
         Command::Demo { out, common } => cli::demo::run(&out, &common),
         Command::Generate {
             shape,

@@ -860,3 +860,47 @@ fn generate_jitters_shuffles_and_subdivides() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--jitter"));
 }
+
+#[test]
+fn render_draws_a_map_file_and_refuses_a_wrong_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("map.npy");
+    let png = dir.path().join("map.png");
+    // The identity on spot, one vertex unmapped (drawn grey).
+    let mut identity: Vec<i64> = (0..2930).collect();
+    identity[7] = -1;
+    adf::output::write_npy_i64(&map, &identity).unwrap();
+    let args = |map: &Path, png: &Path| {
+        vec![
+            "render".to_string(),
+            spot(),
+            "--map".into(),
+            map.to_str().unwrap().into(),
+            "--source".into(),
+            spot(),
+            "--size".into(),
+            "320x120".into(),
+            "--out".into(),
+            png.to_str().unwrap().into(),
+        ]
+    };
+    let o = adf(&args(&map, &png)
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+    // An entry past the source's vertices: refused, naming the file and the entry.
+    identity[11] = 2930;
+    adf::output::write_npy_i64(&map, &identity).unwrap();
+    let bad = dir.path().join("bad.png");
+    let o = adf(&args(&map, &bad)
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>());
+    assert_eq!(o.status.code(), Some(4));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("map.npy") && err.contains("entry 11"), "{err}");
+    assert!(!bad.exists());
+}

@@ -97,3 +97,36 @@ pub fn run(
     }
     Ok(())
 }
+
+/// `adf render TARGET --map MAP.npy --source SOURCE`: the source coloured by position, the
+/// target through the map, side by side. The map is in the files' own numbering, so both
+/// meshes are drawn as their files hold them.
+pub fn run_map(
+    target_path: &Path,
+    map_path: &Path,
+    source_path: &Path,
+    picture: &PictureArgs,
+    out: &Path,
+    common: &Common,
+) -> Result<()> {
+    output::refuse_overwriting_input(out, &[target_path, map_path, source_path])?;
+    let target = adf::mesh::load(target_path)?;
+    let source = adf::mesh::load(source_path)?;
+    let map = output::read_npy_indices(map_path)?;
+    let options = picture.options(None)?;
+    let renderer = render::Renderer::new(options.renderer, options.adapter.clone())?;
+    let image =
+        render::map_picture(&renderer, &source, &target, &map, &options).map_err(|e| match e {
+            Error::InvalidRequest(m) => {
+                Error::InvalidRequest(format!("{}: {m}", map_path.display()))
+            }
+            e => e,
+        })?;
+    render::write_png(out, &image)?;
+    if common.json {
+        print_json(&json!({ "wrote": out.display().to_string(), "renderer": renderer.name() }));
+    } else if !common.quiet {
+        println!("wrote {} ({})", out.display(), renderer.name());
+    }
+    Ok(())
+}

@@ -661,21 +661,40 @@ pub fn correspondence_picture(
     p2p: &[u32],
     options: &RenderOptions,
 ) -> Result<Image> {
-    if p2p.len() != target.num_vertices() {
+    let map: Vec<i64> = p2p.iter().map(|&s| s as i64).collect();
+    map_picture(renderer, source, target, &map, options)
+}
+
+/// [`correspondence_picture`] of a map as files hold it: `map[j]` is the source vertex of
+/// target vertex j, or −1 for none (drawn grey). Refuses a map of the wrong length or with
+/// an entry that is not a source vertex, naming the entry.
+pub fn map_picture(
+    renderer: &Renderer,
+    source: &TriMesh,
+    target: &TriMesh,
+    map: &[i64],
+    options: &RenderOptions,
+) -> Result<Image> {
+    if map.len() != target.num_vertices() {
         return Err(Error::InvalidRequest(format!(
             "the map has {} entries for a target of {} vertices",
-            p2p.len(),
+            map.len(),
             target.num_vertices()
         )));
     }
-    if let Some(&bad) = p2p.iter().find(|&&s| s as usize >= source.num_vertices()) {
+    let n = source.num_vertices() as i64;
+    if let Some((j, &bad)) = map.iter().enumerate().find(|(_, s)| **s < -1 || **s >= n) {
         return Err(Error::InvalidRequest(format!(
-            "the map names source vertex {bad}, but the source has {} vertices",
-            source.num_vertices()
+            "map entry {j} is {bad}, not a vertex of the source (0 to {}, or −1)",
+            n - 1
         )));
     }
     let colours = position_colours(source);
-    let mapped: Vec<[f32; 3]> = p2p.iter().map(|&s| colours[s as usize]).collect();
+    const UNMAPPED: [f32; 3] = [0.55, 0.55, 0.55];
+    let mapped: Vec<[f32; 3]> = map
+        .iter()
+        .map(|&s| if s < 0 { UNMAPPED } else { colours[s as usize] })
+        .collect();
     let half = RenderOptions {
         width: (options.width / 2).max(16),
         legend: false,
