@@ -6,6 +6,7 @@
 pub(crate) mod columns;
 pub(crate) mod dense;
 pub(crate) mod machine;
+pub(crate) mod ordering;
 pub(crate) mod ortho;
 pub(crate) mod random;
 pub(crate) mod residual;

@@ -1,11 +1,15 @@
 //! The sparse factorisation of `L + σM` at any shift σ (Cholesky, or `LDLᵀ` with its
 //! inertia for σ < 0) and its block solves: what every shift-invert solve applies.
 
+use super::ordering::{Pattern, nested_dissection};
 use super::trisolve::ColumnFactor;
 use crate::error::{Error, Result};
 use crate::operator::{LaplaceBeltrami, Mass};
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::sparse::linalg::cholesky::{SymbolicCholesky, factorize_symbolic_cholesky};
+use faer::perm::PermRef;
+use faer::sparse::linalg::cholesky::{
+    SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+};
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{MatMut, Par, Side};
 
@@ -28,9 +32,8 @@ impl ShiftedFactor {
         par: Par,
         split_for: usize,
     ) -> Result<Self> {
-        let k = Self::assemble(op, sigma)?;
-        let symbolic = Self::symbolic_of(&k)?;
-        Self::numeric(k, &symbolic, sigma, par, split_for)
+        let symbolic = Self::analyse(op)?;
+        Self::numeric(Self::assemble(op, sigma)?, &symbolic, sigma, par, split_for)
     }
 
     /// `L + σM` (lower triangle); its pattern is L's whatever σ is.
@@ -56,23 +59,56 @@ impl ShiftedFactor {
             .map_err(|e| Error::Numerical(format!("cannot assemble L + σM: {e:?}")))
     }
 
-    /// The fill-reducing ordering and symbolic factor of `L + σM`, shared by every σ.
+    /// The fill-reducing ordering and symbolic factor of `L + σM`, shared by every σ: of
+    /// nested dissection ([`super::ordering`]) and faer's minimum degree, the one whose
+    /// factor has fewer entries (the first wins on evenly meshed closed surfaces, the second
+    /// on shapes with thin parts; analysing both costs ~2 s on 655k vertices).
     pub(crate) fn analyse(op: &LaplaceBeltrami) -> Result<SymbolicCholesky<usize>> {
-        Self::symbolic_of(&Self::assemble(op, 1.0)?)
+        let k = Self::assemble(op, 1.0)?;
+        // The two analyses are independent and single-threaded: run them side by side.
+        let (dissected, minimum_degree) = std::thread::scope(|scope| {
+            let dissected = scope.spawn(|| {
+                let l = &op.stiffness;
+                let forward = nested_dissection(&Pattern {
+                    row_ptr: &l.row_ptr,
+                    cols: &l.cols,
+                });
+                let mut inverse = vec![0; forward.len()];
+                for (new, &old) in forward.iter().enumerate() {
+                    inverse[old] = new;
+                }
+                let n = forward.len();
+                Self::symbolic_of(
+                    &k,
+                    SymmetricOrdering::Custom(PermRef::new_checked(&forward, &inverse, n)),
+                )
+            });
+            let minimum_degree = Self::symbolic_of(&k, SymmetricOrdering::Amd);
+            let dissected = dissected.join().unwrap_or_else(|_| {
+                Err(Error::Numerical(
+                    "the nested-dissection ordering failed".into(),
+                ))
+            });
+            (dissected, minimum_degree)
+        });
+        let (dissected, minimum_degree) = (dissected?, minimum_degree?);
+        Ok(if dissected.len_val() < minimum_degree.len_val() {
+            dissected
+        } else {
+            minimum_degree
+        })
     }
 
-    fn symbolic_of(k: &SparseColMat<usize, f64>) -> Result<SymbolicCholesky<usize>> {
-        factorize_symbolic_cholesky(
-            k.symbolic(),
-            Side::Lower,
-            Default::default(),
-            Default::default(),
-        )
-        .map_err(|e| {
-            Error::Numerical(format!(
-                "the symbolic Cholesky factorisation of L + σM failed ({e:?})"
-            ))
-        })
+    fn symbolic_of(
+        k: &SparseColMat<usize, f64>,
+        ordering: SymmetricOrdering<'_, usize>,
+    ) -> Result<SymbolicCholesky<usize>> {
+        factorize_symbolic_cholesky(k.symbolic(), Side::Lower, ordering, Default::default())
+            .map_err(|e| {
+                Error::Numerical(format!(
+                    "the symbolic Cholesky factorisation of L + σM failed ({e:?})"
+                ))
+            })
     }
 
     /// [`Self::new`] with the symbolic factor of [`Self::analyse`].
@@ -250,6 +286,104 @@ mod tests {
                     ShiftedFactor::count_below_shift(&op, &symbolic, -beta, Par::Seq).unwrap();
                 assert_eq!(count, (l + 1) * (l + 1), "level {level}, β = {beta}");
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod ordering_choice {
+    use crate::mesh::icosphere;
+    use crate::operator::{LaplaceBeltrami, MassKind};
+    use faer::sparse::linalg::cholesky::{SymmetricOrdering, factorize_symbolic_cholesky};
+
+    fn minimum_degree_len(op: &LaplaceBeltrami) -> usize {
+        let k = super::ShiftedFactor::assemble(op, 1.0).unwrap();
+        factorize_symbolic_cholesky(
+            k.symbolic(),
+            faer::Side::Lower,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .unwrap()
+        .len_val()
+    }
+
+    #[test]
+    fn a_sphere_is_dissected_and_fills_a_fifth_less_than_under_minimum_degree() {
+        let op = LaplaceBeltrami::new(&icosphere(6), MassKind::Lumped).unwrap();
+        let chosen = super::ShiftedFactor::analyse(&op).unwrap().len_val();
+        let amd = minimum_degree_len(&op);
+        assert!(
+            (chosen as f64) < 0.8 * amd as f64,
+            "41k-vertex sphere: {chosen} factor entries against {amd} under AMD"
+        );
+    }
+
+    #[test]
+    fn a_shape_with_thin_parts_keeps_minimum_degree() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/psb/off/381.off");
+        let op = LaplaceBeltrami::new(&crate::mesh::load(path).unwrap(), MassKind::Lumped).unwrap();
+        let chosen = super::ShiftedFactor::analyse(&op).unwrap().len_val();
+        assert_eq!(
+            chosen,
+            minimum_degree_len(&op),
+            "PSB 381 fills least under AMD"
+        );
+    }
+
+    #[test]
+    #[ignore = "measurement: cargo test --release --lib ordering_choice -- --ignored --nocapture"]
+    fn nested_dissection_against_minimum_degree() {
+        let shared = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/");
+        let mut meshes: Vec<(String, crate::mesh::TriMesh)> = [5, 6, 7, 8]
+            .iter()
+            .map(|&l| (format!("icosphere {l}"), icosphere(l)))
+            .collect();
+        for name in [
+            "meshes/large/dragon_435k.obj",
+            "psb/off/1.off",
+            "psb/off/21.off",
+            "psb/off/161.off",
+            "psb/off/381.off",
+        ] {
+            if let Ok(m) = crate::mesh::load(format!("{shared}{name}")) {
+                meshes.push((name.to_string(), m));
+            }
+        }
+        for (name, mesh) in meshes {
+            let op = LaplaceBeltrami::new(&mesh, MassKind::Lumped).unwrap();
+            let l = &op.stiffness;
+            let t = std::time::Instant::now();
+            let order = super::nested_dissection(&super::Pattern {
+                row_ptr: &l.row_ptr,
+                cols: &l.cols,
+            });
+            let t_order = t.elapsed().as_secs_f64();
+            let mut inverse = vec![0; order.len()];
+            for (new, &old) in order.iter().enumerate() {
+                inverse[old] = new;
+            }
+            let k = super::ShiftedFactor::assemble(&op, 1.0).unwrap();
+            let nd = factorize_symbolic_cholesky(
+                k.symbolic(),
+                faer::Side::Lower,
+                SymmetricOrdering::Custom(faer::perm::PermRef::new_checked(
+                    &order,
+                    &inverse,
+                    order.len(),
+                )),
+                Default::default(),
+            )
+            .unwrap()
+            .len_val();
+            let amd = minimum_degree_len(&op);
+            let n = op.n() as f64;
+            eprintln!(
+                "{name} ({} vertices): nested dissection {:.1} entries/vertex (ordered in {t_order:.2} s), AMD {:.1}",
+                op.n(),
+                nd as f64 / n,
+                amd as f64 / n
+            );
         }
     }
 }
