@@ -99,7 +99,7 @@ fn eigen_solvers_import_only_downwards() {
         "the filtered subspace iteration is a solver of its own",
     );
     assert_names_none(
-        &[eigen.join("slicing.rs")],
+        &files_under("eigen/slicing"),
         &["direct", "chfsi"],
         "slicing is below the backend's choice",
     );
