@@ -6,7 +6,7 @@
 //! recursively, gives O(N log N) fill, where faer's approximate minimum degree grows faster
 //! (icospheres, factor entries per vertex, nested dissection against AMD: 49/63 at 10k,
 //! 65/93 at 163k, 74/117 at 655k). On shapes with long thin parts level sets are poor
-//! separators and minimum degree fills much less (the 435k dragon: 77 against 40), so the
+//! separators and minimum degree fills much less (the 435k dragon: 76 against 40), so the
 //! symbolic analysis builds both and keeps the smaller factor
 //! ([`super::shifted::ShiftedFactor::analyse`]). Fewer entries mean less memory and, since
 //! the triangular solves stream the factor from memory, faster solves.
@@ -93,7 +93,10 @@ pub(crate) fn nested_dissection(pattern: &Pattern) -> Vec<usize> {
     };
     let mut order = vec![usize::MAX; n];
     let mut bfs = Vec::new();
-    // Sets to order, each with the end of the positions it fills (separators go last).
+    // Sets to order, each with the end of the positions it fills (separators go last). Every
+    // set gets a pseudo-peripheral search of its own: starting a half from its parent's
+    // start or deepest vertex (one search instead of two or three) cut parallel to the
+    // parent's separator and filled 15% more (75 against 65 entries per vertex at 163k).
     let mut stack: Vec<(Vec<usize>, usize)> = vec![((0..n).collect(), n)];
     while let Some((set, end)) = stack.pop() {
         if set.is_empty() {
@@ -142,6 +145,7 @@ fn peripheral_search(
     bfs: &mut Vec<usize>,
 ) -> usize {
     let mut levels = marks.search(pattern, start, bfs);
+    let mut trial = Vec::with_capacity(bfs.len());
     for _ in 0..4 {
         let last = marks.level[*bfs.last().unwrap()];
         let degree = |v: usize| pattern.neighbours(v).filter(|&j| marks.in_set(j)).count();
@@ -152,15 +156,15 @@ fn peripheral_search(
             .copied()
             .min_by_key(|&v| degree(v))
             .unwrap();
-        let mut trial = Vec::with_capacity(bfs.len());
+        // `far` lies levels − 1 from the start, so its search is at least as deep: keep it
+        // (its marks are the current ones) and go on only while it gets deeper.
         let deeper = marks.search(pattern, far, &mut trial);
-        if deeper <= levels {
-            // Restore the marks of the search kept.
-            levels = marks.search(pattern, bfs[0], bfs);
+        let grew = deeper > levels;
+        levels = deeper;
+        std::mem::swap(bfs, &mut trial);
+        if !grew {
             break;
         }
-        levels = deeper;
-        *bfs = trial;
     }
     levels
 }
