@@ -49,23 +49,9 @@ pub fn icosphere(level: u32) -> TriMesh {
         [9, 8, 1],
     ];
     for _ in 0..level {
-        let mut midpoint: HashMap<(u32, u32), u32> = HashMap::with_capacity(faces.len() * 2);
-        let mut mid = |a: u32, b: u32, positions: &mut Vec<[f64; 3]>| -> u32 {
-            let key = (a.min(b), a.max(b));
-            *midpoint.entry(key).or_insert_with(|| {
-                let (p, q) = (positions[a as usize], positions[b as usize]);
-                positions.push(normalise([p[0] + q[0], p[1] + q[1], p[2] + q[2]]));
-                (positions.len() - 1) as u32
-            })
-        };
-        let mut next = Vec::with_capacity(faces.len() * 4);
-        for &[a, b, c] in &faces {
-            let ab = mid(a, b, &mut positions);
-            let bc = mid(b, c, &mut positions);
-            let ca = mid(c, a, &mut positions);
-            next.extend_from_slice(&[[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
-        }
-        faces = next;
+        faces = split_in_four(&mut positions, &faces, |p, q| {
+            normalise([p[0] + q[0], p[1] + q[1], p[2] + q[2]])
+        });
     }
     TriMesh {
         positions,
@@ -191,29 +177,40 @@ pub fn subdivided(mesh: &TriMesh, levels: u32) -> TriMesh {
     let mut positions = mesh.positions.clone();
     let mut faces = mesh.faces.clone();
     for _ in 0..levels {
-        let mut midpoint: HashMap<(u32, u32), u32> = HashMap::with_capacity(faces.len() * 2);
-        let mut mid = |a: u32, b: u32, positions: &mut Vec<[f64; 3]>| -> u32 {
-            let key = (a.min(b), a.max(b));
-            *midpoint.entry(key).or_insert_with(|| {
-                let (p, q) = (positions[a as usize], positions[b as usize]);
-                positions.push([0, 1, 2].map(|i| 0.5 * (p[i] + q[i])));
-                (positions.len() - 1) as u32
-            })
-        };
-        let mut next = Vec::with_capacity(faces.len() * 4);
-        for &[a, b, c] in &faces {
-            let ab = mid(a, b, &mut positions);
-            let bc = mid(b, c, &mut positions);
-            let ca = mid(c, a, &mut positions);
-            next.extend_from_slice(&[[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
-        }
-        faces = next;
+        faces = split_in_four(&mut positions, &faces, |p, q| {
+            [0, 1, 2].map(|i| 0.5 * (p[i] + q[i]))
+        });
     }
     TriMesh {
         positions,
         faces,
         name: format!("{} subdivided {levels}×", mesh.name),
     }
+}
+
+/// Every triangle split into four at its edges' new points (`point(p, q)` for the edge
+/// p–q, made once per edge), in the order icosphere levels have always had.
+fn split_in_four(
+    positions: &mut Vec<[f64; 3]>,
+    faces: &[[u32; 3]],
+    point: impl Fn([f64; 3], [f64; 3]) -> [f64; 3],
+) -> Vec<[u32; 3]> {
+    let mut midpoint: HashMap<(u32, u32), u32> = HashMap::with_capacity(faces.len() * 2);
+    let mut mid = |a: u32, b: u32, positions: &mut Vec<[f64; 3]>| -> u32 {
+        let key = (a.min(b), a.max(b));
+        *midpoint.entry(key).or_insert_with(|| {
+            positions.push(point(positions[a as usize], positions[b as usize]));
+            (positions.len() - 1) as u32
+        })
+    };
+    let mut next = Vec::with_capacity(faces.len() * 4);
+    for &[a, b, c] in faces {
+        let ab = mid(a, b, positions);
+        let bc = mid(b, c, positions);
+        let ca = mid(c, a, positions);
+        next.extend_from_slice(&[[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+    }
+    next
 }
 
 #[cfg(test)]

@@ -46,6 +46,16 @@ struct Marks {
 }
 
 impl Marks {
+    fn new(n: usize) -> Self {
+        Marks {
+            set: vec![0; n],
+            set_stamp: 0,
+            seen: vec![0; n],
+            seen_stamp: 0,
+            level: vec![0; n],
+        }
+    }
+
     fn enter(&mut self, vertices: &[usize]) {
         self.set_stamp += 1;
         for &v in vertices {
@@ -84,26 +94,68 @@ impl Marks {
 /// The nested-dissection order of `pattern`'s vertices: `order[new] = old`.
 pub(crate) fn nested_dissection(pattern: &Pattern) -> Vec<usize> {
     let n = pattern.n();
-    let mut marks = Marks {
-        set: vec![0; n],
-        set_stamp: 0,
-        seen: vec![0; n],
-        seen_stamp: 0,
-        level: vec![0; n],
-    };
     let mut order = vec![usize::MAX; n];
-    let mut bfs = Vec::new();
-    // Sets to order, each with the end of the positions it fills (separators go last). Every
-    // set gets a pseudo-peripheral search of its own: starting a half from its parent's
-    // start or deepest vertex (one search instead of two or three) cut parallel to the
-    // parent's separator and filled 15% more (75 against 65 entries per vertex at 163k).
+    let mut marks = Marks::new(n);
     let mut stack: Vec<(Vec<usize>, usize)> = vec![((0..n).collect(), n)];
+    // The first split alone, then its two halves side by side: they are disjoint sets that
+    // fill disjoint positions (the dragon's 435k vertices: 2.6 s in one thread).
+    if let Some([(below, below_end), (above, above_end)]) =
+        dissect(pattern, &mut marks, &mut order, 0, &mut stack, true)
+    {
+        let below_start = below_end - below.len();
+        let (head, tail) = order.split_at_mut(below_end);
+        let below_out = &mut head[below_start..];
+        let above_out = &mut tail[..above_end - below_end];
+        std::thread::scope(|scope| {
+            scope.spawn(|| {
+                let mut stack = vec![(above, above_end)];
+                dissect(
+                    pattern,
+                    &mut Marks::new(n),
+                    above_out,
+                    below_end,
+                    &mut stack,
+                    false,
+                );
+            });
+            let mut stack = vec![(below, below_end)];
+            dissect(
+                pattern,
+                &mut Marks::new(n),
+                below_out,
+                below_start,
+                &mut stack,
+                false,
+            );
+        });
+    }
+    // Whatever the first split left (other components).
+    dissect(pattern, &mut marks, &mut order, 0, &mut stack, false);
+    debug_assert!(order.iter().all(|&v| v < n));
+    order
+}
+
+/// Orders the sets on `stack` (each with the end of the positions it fills; separators go
+/// last) into `out`, which holds positions `base..base + out.len()`. With `first_split_only`
+/// the first set split returns its halves (below, above) instead of ordering them.
+fn dissect(
+    pattern: &Pattern,
+    marks: &mut Marks,
+    out: &mut [usize],
+    base: usize,
+    stack: &mut Vec<(Vec<usize>, usize)>,
+    first_split_only: bool,
+) -> Option<[(Vec<usize>, usize); 2]> {
+    let mut bfs = Vec::new();
+    // Every set gets a pseudo-peripheral search of its own: starting a half from its
+    // parent's start or deepest vertex (one search instead of two or three) cut parallel to
+    // the parent's separator and filled 15% more (75 against 65 entries per vertex at 163k).
     while let Some((set, end)) = stack.pop() {
         if set.is_empty() {
             continue;
         }
         marks.enter(&set);
-        let levels = peripheral_search(pattern, &mut marks, set[0], &mut bfs);
+        let levels = peripheral_search(pattern, marks, set[0], &mut bfs);
         if bfs.len() < set.len() {
             // Not connected: the component found and the rest are independent.
             let rest: Vec<usize> = set
@@ -116,24 +168,25 @@ pub(crate) fn nested_dissection(pattern: &Pattern) -> Vec<usize> {
             stack.push((component, end));
             continue;
         }
-        let start = end - set.len();
+        let start = end - set.len() - base;
         if set.len() <= LEAF || levels < 3 {
             // Reverse Cuthill–McKee (the search's order, reversed): a narrow band.
             for (i, &v) in bfs.iter().rev().enumerate() {
-                order[start + i] = v;
+                out[start + i] = v;
             }
             continue;
         }
-        let (below, separator, above) = split_at_level(pattern, &marks, &bfs, levels);
-        for (i, &v) in separator.iter().enumerate() {
-            order[end - separator.len() + i] = v;
-        }
+        let (below, separator, above) = split_at_level(pattern, marks, &bfs, levels);
         let above_end = end - separator.len();
-        stack.push((below, above_end - above.len()));
+        out[above_end - base..end - base].copy_from_slice(&separator);
+        let below_end = above_end - above.len();
+        if first_split_only {
+            return Some([(below, below_end), (above, above_end)]);
+        }
+        stack.push((below, below_end));
         stack.push((above, above_end));
     }
-    debug_assert!(order.iter().all(|&v| v < n));
-    order
+    None
 }
 
 /// A search from a pseudo-peripheral vertex of the current set (the last level's
