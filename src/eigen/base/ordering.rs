@@ -67,8 +67,8 @@ impl Marks {
         self.set[v] == self.set_stamp
     }
 
-    /// Breadth-first search from `start` inside the current set: the vertices reached in
-    /// order, with `level` set for each; returns the order and the number of levels.
+    /// Breadth-first search from `start` inside the current set: the vertices reached, in
+    /// order, into `order`, with `level` set for each; returns the number of levels.
     fn search(&mut self, pattern: &Pattern, start: usize, order: &mut Vec<usize>) -> usize {
         self.seen_stamp += 1;
         order.clear();
@@ -106,27 +106,19 @@ pub(crate) fn nested_dissection(pattern: &Pattern) -> Vec<usize> {
         let (head, tail) = order.split_at_mut(below_end);
         let below_out = &mut head[below_start..];
         let above_out = &mut tail[..above_end - below_end];
-        std::thread::scope(|scope| {
-            scope.spawn(|| {
-                let mut stack = vec![(above, above_end)];
-                dissect(
-                    pattern,
-                    &mut Marks::new(n),
-                    above_out,
-                    below_end,
-                    &mut stack,
-                    false,
-                );
-            });
-            let mut stack = vec![(below, below_end)];
+        let order_half = |set: Vec<usize>, end: usize, out: &mut [usize], base: usize| {
             dissect(
                 pattern,
                 &mut Marks::new(n),
-                below_out,
-                below_start,
-                &mut stack,
+                out,
+                base,
+                &mut vec![(set, end)],
                 false,
             );
+        };
+        std::thread::scope(|scope| {
+            scope.spawn(|| order_half(above, above_end, above_out, below_end));
+            order_half(below, below_end, below_out, below_start);
         });
     }
     // Whatever the first split left (other components).
@@ -187,6 +179,15 @@ fn dissect(
         stack.push((above, above_end));
     }
     None
+}
+
+/// `inverse[old] = new` for an order `order[new] = old` (faer takes both).
+pub(crate) fn inverse_permutation(order: &[usize]) -> Vec<usize> {
+    let mut inverse = vec![0; order.len()];
+    for (new, &old) in order.iter().enumerate() {
+        inverse[old] = new;
+    }
+    inverse
 }
 
 /// A search from a pseudo-peripheral vertex of the current set (the last level's
@@ -333,17 +334,10 @@ mod tests {
             }
         }
         let a = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets).unwrap();
-        let inverse: Vec<usize>;
-        let ordering = match ord {
-            Some(fwd) => {
-                let mut inv = vec![0; n];
-                for (new, &old) in fwd.iter().enumerate() {
-                    inv[old] = new;
-                }
-                inverse = inv;
-                SymmetricOrdering::Custom(PermRef::new_checked(fwd, &inverse, n))
-            }
-            None => SymmetricOrdering::Amd,
+        let inverse = ord.map(inverse_permutation);
+        let ordering = match (ord, &inverse) {
+            (Some(fwd), Some(inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, n)),
+            _ => SymmetricOrdering::Amd,
         };
         factorize_symbolic_cholesky(
             a.symbolic(),

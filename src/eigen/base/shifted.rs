@@ -1,7 +1,7 @@
 //! The sparse factorisation of `L + σM` at any shift σ (Cholesky, or `LDLᵀ` with its
 //! inertia for σ < 0) and its block solves: what every shift-invert solve applies.
 
-use super::ordering::{Pattern, nested_dissection};
+use super::ordering::{Pattern, inverse_permutation, nested_dissection};
 use super::trisolve::ColumnFactor;
 use crate::error::{Error, Result};
 use crate::operator::{LaplaceBeltrami, Mass};
@@ -62,27 +62,12 @@ impl ShiftedFactor {
     /// The fill-reducing ordering and symbolic factor of `L + σM`, shared by every σ: of
     /// nested dissection ([`super::ordering`]) and faer's minimum degree, the one whose
     /// factor has fewer entries (the first wins on evenly meshed closed surfaces, the second
-    /// on shapes with thin parts; analysing both costs ~2 s on 655k vertices).
+    /// on shapes with thin parts; ordering 655k vertices by nested dissection takes ~0.7 s).
     pub(crate) fn analyse(op: &LaplaceBeltrami) -> Result<SymbolicCholesky<usize>> {
         let k = Self::assemble(op, 1.0)?;
-        // The two analyses are independent and single-threaded: run them side by side.
+        // The two analyses are independent: run them side by side.
         let (dissected, minimum_degree) = std::thread::scope(|scope| {
-            let dissected = scope.spawn(|| {
-                let l = &op.stiffness;
-                let forward = nested_dissection(&Pattern {
-                    row_ptr: &l.row_ptr,
-                    cols: &l.cols,
-                });
-                let mut inverse = vec![0; forward.len()];
-                for (new, &old) in forward.iter().enumerate() {
-                    inverse[old] = new;
-                }
-                let n = forward.len();
-                Self::symbolic_of(
-                    &k,
-                    SymmetricOrdering::Custom(PermRef::new_checked(&forward, &inverse, n)),
-                )
-            });
+            let dissected = scope.spawn(|| Self::dissected(op, &k));
             let minimum_degree = Self::symbolic_of(&k, SymmetricOrdering::Amd);
             let dissected = dissected.join().unwrap_or_else(|_| {
                 Err(Error::Numerical(
@@ -97,6 +82,22 @@ impl ShiftedFactor {
         } else {
             minimum_degree
         })
+    }
+
+    /// The symbolic factor of the assembled `k` under the nested dissection of L's pattern.
+    fn dissected(
+        op: &LaplaceBeltrami,
+        k: &SparseColMat<usize, f64>,
+    ) -> Result<SymbolicCholesky<usize>> {
+        let l = &op.stiffness;
+        let forward = nested_dissection(&Pattern {
+            row_ptr: &l.row_ptr,
+            cols: &l.cols,
+        });
+        let inverse = inverse_permutation(&forward);
+        let ordering =
+            SymmetricOrdering::Custom(PermRef::new_checked(&forward, &inverse, forward.len()));
+        Self::symbolic_of(k, ordering)
     }
 
     fn symbolic_of(
@@ -292,26 +293,21 @@ mod tests {
 
 #[cfg(test)]
 mod ordering_choice {
+    use super::{Pattern, ShiftedFactor, SymmetricOrdering, nested_dissection};
     use crate::mesh::icosphere;
     use crate::operator::{LaplaceBeltrami, MassKind};
-    use faer::sparse::linalg::cholesky::{SymmetricOrdering, factorize_symbolic_cholesky};
 
     fn minimum_degree_len(op: &LaplaceBeltrami) -> usize {
-        let k = super::ShiftedFactor::assemble(op, 1.0).unwrap();
-        factorize_symbolic_cholesky(
-            k.symbolic(),
-            faer::Side::Lower,
-            SymmetricOrdering::Amd,
-            Default::default(),
-        )
-        .unwrap()
-        .len_val()
+        let k = ShiftedFactor::assemble(op, 1.0).unwrap();
+        ShiftedFactor::symbolic_of(&k, SymmetricOrdering::Amd)
+            .unwrap()
+            .len_val()
     }
 
     #[test]
     fn a_sphere_is_dissected_and_fills_a_fifth_less_than_under_minimum_degree() {
         let op = LaplaceBeltrami::new(&icosphere(6), MassKind::Lumped).unwrap();
-        let chosen = super::ShiftedFactor::analyse(&op).unwrap().len_val();
+        let chosen = ShiftedFactor::analyse(&op).unwrap().len_val();
         let amd = minimum_degree_len(&op);
         assert!(
             (chosen as f64) < 0.8 * amd as f64,
@@ -323,7 +319,7 @@ mod ordering_choice {
     fn a_shape_with_thin_parts_keeps_minimum_degree() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/psb/off/381.off");
         let op = LaplaceBeltrami::new(&crate::mesh::load(path).unwrap(), MassKind::Lumped).unwrap();
-        let chosen = super::ShiftedFactor::analyse(&op).unwrap().len_val();
+        let chosen = ShiftedFactor::analyse(&op).unwrap().len_val();
         assert_eq!(
             chosen,
             minimum_degree_len(&op),
@@ -354,28 +350,13 @@ mod ordering_choice {
             let op = LaplaceBeltrami::new(&mesh, MassKind::Lumped).unwrap();
             let l = &op.stiffness;
             let t = std::time::Instant::now();
-            let order = super::nested_dissection(&super::Pattern {
+            nested_dissection(&Pattern {
                 row_ptr: &l.row_ptr,
                 cols: &l.cols,
             });
             let t_order = t.elapsed().as_secs_f64();
-            let mut inverse = vec![0; order.len()];
-            for (new, &old) in order.iter().enumerate() {
-                inverse[old] = new;
-            }
-            let k = super::ShiftedFactor::assemble(&op, 1.0).unwrap();
-            let nd = factorize_symbolic_cholesky(
-                k.symbolic(),
-                faer::Side::Lower,
-                SymmetricOrdering::Custom(faer::perm::PermRef::new_checked(
-                    &order,
-                    &inverse,
-                    order.len(),
-                )),
-                Default::default(),
-            )
-            .unwrap()
-            .len_val();
+            let k = ShiftedFactor::assemble(&op, 1.0).unwrap();
+            let nd = ShiftedFactor::dissected(&op, &k).unwrap().len_val();
             let amd = minimum_degree_len(&op);
             let n = op.n() as f64;
             eprintln!(
