@@ -65,7 +65,8 @@ pub struct SolverArgs {
     /// Target relative residual ‖Lφ − λMφ‖ / (max(λ,λ₁)‖Mφ‖).
     #[arg(long, default_value_t = EigenOptions::default().tolerance)]
     pub tolerance: f64,
-    /// Krylov block size (a Chebyshev-filtered solve with a small factor uses at most 8).
+    /// Krylov block size (at most 8 in a Chebyshev-filtered solve with a small factor, and in
+    /// a memory-bound one: a 3k basis over 2 GiB, which then takes 2k).
     #[arg(long, default_value_t = EigenOptions::default().block_size)]
     pub block_size: usize,
     /// Seed of the random start block.

@@ -678,6 +678,7 @@ impl<D: BlockDevice> FilteredSubspace<'_, D> {
             residual_seconds: t.residual,
             factor_nnz: 0,
             polished: false,
+            polished_pairs: 0,
             interval_restarts: 0,
             slices_at_once: 0,
             slices: Vec::new(),

@@ -102,6 +102,9 @@ pub struct SolveStats {
     pub factor_nnz: usize,
     /// Whether a final refined inverse-iteration step was needed to meet the tolerance.
     pub polished: bool,
+    /// How many pairs took that step (the others were already within the tolerance).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub polished_pairs: usize,
     /// Restarts a slice's band solve went on with k converged Ritz values because some lay
     /// outside its interval: an eigenvalue of its own had not yet emerged in the basis.
     #[serde(skip_serializing_if = "is_zero")]
@@ -238,6 +241,9 @@ pub struct SliceStats {
     /// Whether its converged pairs needed the refining step (a step of inverse iteration)
     /// to reach the tolerance in f64.
     pub polished: bool,
+    /// How many pairs took that step (the others were already within the tolerance).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub polished_pairs: usize,
     /// Seconds: factorisation and solve.
     pub seconds: f64,
 }

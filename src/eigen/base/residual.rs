@@ -2,7 +2,7 @@
 //! solver's result passes through: Rayleigh quotients and relative residuals
 //! `‖Lφ − λMφ‖ / (max(λ, λ₁)·‖Mφ‖)`.
 
-use super::machine::{available_cores, par_map, split_columns};
+use super::machine::{available_cores, split_columns};
 use crate::operator::{LaplaceBeltrami, Mass, STIFFNESS_COLUMNS};
 use faer::prelude::*;
 use faer::{Mat, MatMut, MatRef};
@@ -69,18 +69,40 @@ pub(crate) fn rayleigh_quotients_and_residuals_above(
     vectors: MatRef<'_, f64>,
     lambda1: Option<f64>,
 ) -> (Vec<f64>, Vec<f64>) {
-    let parts = residual_parts(op, vectors);
+    rayleigh_quotients_and_residuals_in(op, vectors, lambda1, None)
+}
+
+/// [`rayleigh_quotients_and_residuals_above`] with the products formed in `scratch` where
+/// it has [`residual_scratch_columns`] (a band solve's free basis columns), so the check
+/// adds nothing to the peak.
+pub(crate) fn rayleigh_quotients_and_residuals_in(
+    op: &LaplaceBeltrami,
+    vectors: MatRef<'_, f64>,
+    lambda1: Option<f64>,
+    scratch: Option<MatMut<'_, f64>>,
+) -> (Vec<f64>, Vec<f64>) {
+    let parts = residual_parts_at(op, vectors, None, scratch);
     let values: Vec<f64> = parts.iter().map(|p| p[0]).collect();
     let floor = lambda1.unwrap_or_else(|| second_value(&values));
     let residuals = parts.iter().map(|&p| scaled_residual(p, floor)).collect();
     (values, residuals)
 }
 
+/// Threads of a residual check of `k` columns.
+fn residual_threads(k: usize) -> usize {
+    available_cores().min(k.div_ceil(STIFFNESS_COLUMNS)).max(1)
+}
+
+/// Columns of scratch a residual check of `k` columns uses.
+pub(crate) fn residual_scratch_columns(k: usize) -> usize {
+    residual_threads(k) * STIFFNESS_COLUMNS
+}
+
 /// `[λ, ‖Lx − λMx‖₂, ‖Mx‖₂]` for every column, at its Rayleigh quotient λ: groups of
 /// [`STIFFNESS_COLUMNS`] columns share one pass over L (a residual check of 1000 columns on
 /// 163k vertices read L 1000 times, 2 s), groups in parallel.
 pub(crate) fn residual_parts(op: &LaplaceBeltrami, vectors: MatRef<'_, f64>) -> Vec<[f64; 3]> {
-    residual_parts_at(op, vectors, None)
+    residual_parts_at(op, vectors, None, None)
 }
 
 /// [`residual_parts`] at the given values (`None`: at the Rayleigh quotients). Each thread
@@ -90,42 +112,68 @@ fn residual_parts_at(
     op: &LaplaceBeltrami,
     vectors: MatRef<'_, f64>,
     values: Option<&[f64]>,
+    scratch: Option<MatMut<'_, f64>>,
 ) -> Vec<[f64; 3]> {
     let (n, k) = (vectors.nrows(), vectors.ncols());
     let groups = k.div_ceil(STIFFNESS_COLUMNS);
-    let threads = available_cores().min(groups).max(1);
+    let threads = residual_threads(k);
     let runs: Vec<std::ops::Range<usize>> = (0..threads)
         .map(|t| groups * t / threads..groups * (t + 1) / threads)
         .collect();
-    let per_run = par_map(&runs, |run| {
-        let mut lx = Mat::<f64>::zeros(n, STIFFNESS_COLUMNS);
-        let mut mx = match op.mass {
-            Mass::Lumped(_) => Vec::new(),
-            Mass::Fem(_) => vec![0.0; n],
-        };
-        let mut parts = Vec::new();
-        for group in run.clone() {
-            let g = group * STIFFNESS_COLUMNS;
-            let w = STIFFNESS_COLUMNS.min(k - g);
-            let x = vectors.subcols(g, w);
-            stiffness_apply_seq(op, x, lx.as_mut().subcols_mut(0, w));
-            for c in 0..w {
-                let (xc, lxc) = (column(x, c), column(lx.as_ref(), c));
-                let lambda = values.map(|v| v[g + c]);
-                parts.push(match &op.mass {
-                    Mass::Lumped(d) => residual_norms_lumped(xc, lxc, d, lambda),
-                    Mass::Fem(_) => {
-                        op.mass.apply(xc, &mut mx);
-                        match lambda {
-                            Some(lambda) => residual_norms_at(lambda, lxc, &mx),
-                            None => residual_norms_from(xc, lxc, &mx),
+    let width = threads * STIFFNESS_COLUMNS;
+    let mut own = Mat::<f64>::new();
+    let buffers = match scratch {
+        Some(s) if s.nrows() == n && s.ncols() >= width => s.subcols_mut(0, width),
+        _ => {
+            own = Mat::<f64>::zeros(n, width);
+            own.as_mut()
+        }
+    };
+    let buffers: Vec<MatMut<'_, f64>> = split_columns(buffers, threads)
+        .into_iter()
+        .map(|(_, b)| b)
+        .collect();
+    let per_run: Vec<Vec<[f64; 3]>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = runs
+            .into_iter()
+            .zip(buffers)
+            .map(|(run, mut lx)| {
+                scope.spawn(move || {
+                    let mut mx = match op.mass {
+                        Mass::Lumped(_) => Vec::new(),
+                        Mass::Fem(_) => vec![0.0; n],
+                    };
+                    let mut parts = Vec::new();
+                    for group in run {
+                        let g = group * STIFFNESS_COLUMNS;
+                        let w = STIFFNESS_COLUMNS.min(k - g);
+                        let x = vectors.subcols(g, w);
+                        stiffness_apply_seq(op, x, lx.rb_mut().subcols_mut(0, w));
+                        for c in 0..w {
+                            let (xc, lxc) = (column(x, c), column(lx.rb(), c));
+                            let lambda = values.map(|v| v[g + c]);
+                            parts.push(match &op.mass {
+                                Mass::Lumped(d) => residual_norms_lumped(xc, lxc, d, lambda),
+                                Mass::Fem(_) => {
+                                    op.mass.apply(xc, &mut mx);
+                                    match lambda {
+                                        Some(lambda) => residual_norms_at(lambda, lxc, &mx),
+                                        None => residual_norms_from(xc, lxc, &mx),
+                                    }
+                                }
+                            });
                         }
                     }
-                });
-            }
-        }
-        parts
+                    parts
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("residual worker"))
+            .collect()
     });
+    drop(own);
     per_run.into_iter().flatten().collect()
 }
 
@@ -198,7 +246,7 @@ pub fn relative_residuals(
     vectors: MatRef<'_, f64>,
 ) -> Vec<f64> {
     let scale = residual_scale(values);
-    residual_parts_at(op, vectors.subcols(0, values.len()), Some(values))
+    residual_parts_at(op, vectors.subcols(0, values.len()), Some(values), None)
         .into_iter()
         .map(scale)
         .collect()

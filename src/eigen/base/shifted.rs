@@ -148,8 +148,9 @@ impl ShiftedFactor {
     ) -> Result<Self> {
         let values = Self::factor_values(k, symbolic, sigma, par)?;
         let indefinite = sigma < 0.0;
-        let column = ColumnFactor::new(symbolic, &values, indefinite, split_for);
+        let column = ColumnFactor::new(symbolic, &values, indefinite);
         drop(values);
+        let column = column.split_for(split_for);
         let f = ShiftedFactor { column, indefinite };
         if indefinite {
             check_pivots(f.pivots(), sigma)?;

@@ -116,17 +116,9 @@ pub(crate) fn factor_diagonal(symbolic: &SymbolicCholesky<usize>, values: &[f64]
 }
 
 impl ColumnFactor {
-    /// Copies faer's factor (`values` of `symbolic`; `unit`: an `LDLᵀ` factor), with its
-    /// tree split into subtrees for `threads` threads where that pays (1: not split). The
-    /// split makes a renumbered copy of the factor (for a moment both exist; 7.5 ms on PSB
-    /// 161's 0.5 M entries, 0.14 s on a 13 M-entry factor), so only solvers whose blocks are
-    /// too narrow for a group of 8 columns per thread ask for it.
-    pub(crate) fn new(
-        symbolic: &SymbolicCholesky<usize>,
-        values: &[f64],
-        unit: bool,
-        threads: usize,
-    ) -> Self {
+    /// Copies faer's factor (`values` of `symbolic`; `unit`: an `LDLᵀ` factor); see
+    /// [`Self::split_for`] for the solves of narrow blocks.
+    pub(crate) fn new(symbolic: &SymbolicCholesky<usize>, values: &[f64], unit: bool) -> Self {
         let n = symbolic.nrows();
         let fwd: Vec<u32> = match symbolic.perm() {
             Some(p) => p.arrays().0.iter().map(|&i| i as u32).collect(),
@@ -180,7 +172,7 @@ impl ColumnFactor {
                 }
             }
         }
-        let factor = ColumnFactor {
+        ColumnFactor {
             inv: inverse(&fwd),
             fwd,
             top_from: col_ptr[1..].to_vec(),
@@ -191,10 +183,18 @@ impl ColumnFactor {
             unit,
             bounds: vec![0, n],
             scratch: Mutex::new(Vec::new()),
-        };
-        match factor.subtree_split(threads) {
-            Some(bin) => factor.renumbered(&bin, threads),
-            None => factor,
+        }
+    }
+
+    /// The factor with its tree split into subtrees for `threads` threads where that pays
+    /// (1: not split). The split makes a renumbered copy of the factor (for a moment both
+    /// exist; 7.5 ms on PSB 161's 0.5 M entries, 0.14 s on a 13 M-entry factor), so only
+    /// solvers whose blocks are too narrow for a group of 8 columns per thread ask for it,
+    /// after faer's own copy is gone (2.62M vertices: a peak of 3 copies, 6.8 GB, otherwise).
+    pub(crate) fn split_for(self, threads: usize) -> Self {
+        match self.subtree_split(threads) {
+            Some(bin) => self.renumbered(&bin, threads),
+            None => self,
         }
     }
 

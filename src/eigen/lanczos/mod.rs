@@ -9,14 +9,13 @@
 //! eigenvalues are Rayleigh quotients and every residual is checked explicitly in f64.
 
 pub(crate) mod filter;
+mod polish;
 use super::base::columns::{mass_apply, restart_in_place, sort_pairs_in_place};
 use super::base::dense::{self, DENSE_MAX_VERTICES, use_dense};
-use super::base::machine::{
-    available_cores, check_solve_memory, par_columns_mut, parallelism, split_columns,
-};
+use super::base::machine::{available_cores, check_solve_memory, parallelism, split_columns};
 use super::base::ortho::BlockOrtho;
 use super::base::random::SplitMix64;
-use super::base::residual::{rayleigh_quotients_and_residuals_above, stiffness_apply};
+use super::base::residual::rayleigh_quotients_and_residuals_in;
 use super::base::shifted::ShiftedFactor;
 use super::base::small_eigen::sym_eig_desc;
 use super::base::team;
@@ -29,6 +28,7 @@ use faer::sparse::linalg::cholesky::SymbolicCholesky;
 use faer::{Mat, MatMut, MatRef, Par};
 pub(crate) use filter::Filter;
 use filter::{FILTER_BLOCK, FILTER_SMALL_BLOCK_FACTOR};
+use polish::POLISH_ABOVE;
 use std::borrow::Cow;
 use std::sync::Arc;
 use std::time::Instant;
@@ -49,6 +49,14 @@ pub struct ShiftInvertLanczos<'a> {
     slice: bool,
     /// The eigenvalue interval `(lo, hi]` a slice owns (see [`Self::owning`]).
     interval: Option<(f64, f64)>,
+    /// The band solve under way is memory-bound ([`Self::memory_bound_for`]): a basis of 2k
+    /// in blocks of at most [`MEMORY_BOUND_BLOCK`].
+    memory_bound: bool,
+    /// The basis size past which a band solve is memory-bound (tests lower it).
+    memory_bound_bytes: f64,
+    /// The threads the factor's elimination tree was split for (its solves of narrow blocks
+    /// need the split to use every thread).
+    factor_split: usize,
 }
 
 impl<'a> ShiftInvertLanczos<'a> {
@@ -69,6 +77,9 @@ impl<'a> ShiftInvertLanczos<'a> {
             filter: None,
             slice: false,
             interval: None,
+            memory_bound: false,
+            memory_bound_bytes: MEMORY_BOUND_BASIS_BYTES,
+            factor_split: 0,
         })
     }
 
@@ -94,6 +105,9 @@ impl<'a> ShiftInvertLanczos<'a> {
             filter: None,
             slice: false,
             interval: None,
+            memory_bound: false,
+            memory_bound_bytes: MEMORY_BOUND_BASIS_BYTES,
+            factor_split: 0,
         };
         this.ensure_factor_shown(progress)?;
         Ok(this)
@@ -160,6 +174,7 @@ impl<'a> ShiftInvertLanczos<'a> {
             self.factor = Some(ShiftedFactor::with_symbolic(
                 op, symbolic, sigma, par, split_for,
             )?);
+            self.factor_split = split_for;
             self.factor_seconds += t0.elapsed().as_secs_f64();
         }
         Ok(())
@@ -267,63 +282,6 @@ impl<'a> ShiftInvertLanczos<'a> {
         factor.solve_in_place(out, self.solve_threads());
     }
 
-    /// One step of inverse iteration with iterative refinement of the solves, then
-    /// Rayleigh–Ritz, on the first k columns of `v`, in place: columns k..3k are its scratch
-    /// (the basis holds at least 3k columns), so it costs no memory but ends the iteration.
-    fn polish(&self, v: MatMut<'_, f64>, k: usize) -> (Vec<f64>, Vec<f64>) {
-        let (y, rest) = v.split_at_col_mut(k);
-        if rest.ncols() >= 2 * k {
-            let (x, r) = rest.subcols_mut(0, 2 * k).split_at_col_mut(k);
-            self.polish_with(y, x, r)
-        } else {
-            // A slice's smaller basis: scratch of its own.
-            let mut scratch = Mat::<f64>::zeros(y.nrows(), 2 * k);
-            let (x, r) = scratch.as_mut().split_at_col_mut(k);
-            self.polish_with(y, x, r)
-        }
-    }
-
-    fn polish_with(
-        &self,
-        mut y: MatMut<'_, f64>,
-        mut x: MatMut<'_, f64>,
-        mut r: MatMut<'_, f64>,
-    ) -> (Vec<f64>, Vec<f64>) {
-        let k = y.ncols();
-        let sigma = self.sigma;
-        let op = self.op;
-        mass_apply(&op.mass, y.rb(), r.rb_mut());
-        x.copy_from(r.rb());
-        self.solve_in_place(x.rb_mut());
-        // r ← My − (L + σM)x, then x ← x + K⁻¹r.
-        par_columns_mut(x.rb(), r.rb_mut(), |xc, rc| {
-            let mut lx = vec![0.0; xc.len()];
-            op.apply_stiffness(xc, &mut lx);
-            let mut mx = vec![0.0; xc.len()];
-            op.mass.apply(xc, &mut mx);
-            for i in 0..xc.len() {
-                rc[i] -= lx[i] + sigma * mx[i];
-            }
-        });
-        self.solve_in_place(r.rb_mut());
-        x += r.rb();
-        // M-orthonormalise x (its columns are close to y·diag(θ): well conditioned), then
-        // Rayleigh–Ritz with L; both transforms are applied in place by row chunks.
-        mass_apply(&op.mass, x.rb(), r.rb_mut());
-        let g = x.rb().transpose() * r.rb();
-        let (s, u) = sym_eig_desc(g.as_ref());
-        let t = Mat::from_fn(k, k, |i, j| u[(i, j)] / s[j].max(f64::MIN_POSITIVE).sqrt());
-        restart_in_place(x.rb_mut(), t.as_ref(), k, self.par());
-        stiffness_apply(op, x.rb(), r.rb_mut());
-        let a = x.rb().transpose() * r.rb();
-        let (_, w) = sym_eig_desc(a.as_ref());
-        // Ascending eigenvalues of A: reverse the descending order.
-        let w = Mat::from_fn(k, k, |i, j| w[(i, k - 1 - j)]);
-        restart_in_place(x.rb_mut(), w.as_ref(), k, self.par());
-        y.copy_from(x.rb());
-        rayleigh_quotients_and_residuals_above(op, y.rb(), self.lambda1())
-    }
-
     /// λ₁ for the relative residuals (`None`: the band's own second value). An interior
     /// slice (shifted into the spectrum) holds eigenvalues above the first positive slice
     /// boundary, all at least the mesh's λ₁: scaled by λ itself, its residuals are those
@@ -334,12 +292,39 @@ impl<'a> ShiftInvertLanczos<'a> {
 
     /// The Krylov block size: the option's, at most [`FILTER_BLOCK`] in a filtered solve with
     /// a small factor (by the symbolic factor's size, so it is known before factorising).
+    /// A memory-bound solve's blocks are at most [`MEMORY_BOUND_BLOCK`] wide, where the
+    /// factor was split for them (it is when made for this solve).
     fn block_size(&self) -> usize {
         let b = self.options.block_size.clamp(1, 256);
+        let narrow_split = self.factor.is_none()
+            || self.factor_split >= self.solve_threads()
+            || MEMORY_BOUND_BLOCK.div_ceil(8) >= self.solve_threads();
         match (&self.filter, &self.symbolic) {
             (Some(_), Some(s)) if s.len_val() <= FILTER_SMALL_BLOCK_FACTOR => b.min(FILTER_BLOCK),
+            _ if self.memory_bound && narrow_split => b.min(MEMORY_BOUND_BLOCK),
             _ => b,
         }
+    }
+
+    /// Whether a plain band solve of `k` pairs (not a slice's, not filtered) on this mesh is
+    /// memory-bound: its usual basis of 3k columns would pass [`MEMORY_BOUND_BASIS_BYTES`].
+    fn memory_bound_for(&self, k: usize, sized_for: usize) -> bool {
+        let columns = 3.0 * sized_for.max(k) as f64;
+        !self.slice
+            && self.filter.is_none()
+            && 8.0 * self.op.n() as f64 * columns > self.memory_bound_bytes
+    }
+
+    /// Sizes a plain band solve of k pairs before its factor is made (the factor is split
+    /// for a memory-bound solve's narrow blocks).
+    pub(crate) fn plan_band(&mut self, k: usize) {
+        self.memory_bound = self.memory_bound_for(k, k);
+    }
+
+    /// [`Self::workspace_columns`] for this solver: a basis of 2k where memory-bound.
+    fn band_workspace_columns(&self, k: usize, sized_for: usize) -> usize {
+        let ratio = if self.memory_bound { 2 } else { 3 };
+        Self::workspace_columns_at(ratio, k, sized_for, self.block_size())
     }
 
     fn solve_threads(&self) -> usize {
@@ -426,8 +411,13 @@ impl ShiftInvertLanczos<'_> {
     /// saves; slices, whose wanted pairs lie on both sides of the shift, converged far slower
     /// with 2×) and the next block.
     pub(crate) fn workspace_columns(k: usize, sized_for: usize, block_size: usize) -> usize {
+        Self::workspace_columns_at(3, k, sized_for, block_size)
+    }
+
+    /// [`Self::workspace_columns`] with a basis of `ratio` × `sized_for`.
+    fn workspace_columns_at(ratio: usize, k: usize, sized_for: usize, block_size: usize) -> usize {
         let b = block_size.clamp(1, 256);
-        (3 * sized_for.max(k)).max(k + 3 * b).div_ceil(b) * b + b
+        (ratio * sized_for.max(k)).max(k + 3 * b).div_ceil(b) * b + b
     }
 
     /// [`Self::solve_band`] with the basis sized for `sized_for ≥ k` pairs: a slice asks for
@@ -453,9 +443,10 @@ impl ShiftInvertLanczos<'_> {
     ) -> Result<Option<Eigenpairs>> {
         check_k(self.op, k)?;
         let n = self.op.n();
+        self.memory_bound = self.memory_bound_for(k, sized_for);
         // The factor first: the block size depends on it.
         self.ensure_factor()?;
-        let columns = Self::workspace_columns(k, sized_for, self.block_size());
+        let columns = self.band_workspace_columns(k, sized_for);
         let dense = self.factor.is_none() || use_dense(n, columns);
         // Iterative: the Krylov basis and its blocks (and a filter's two).
         check_solve_memory(n, k, dense, columns + 4 * self.block_size())?;
@@ -501,12 +492,15 @@ impl ShiftInvertLanczos<'_> {
         progress: &Progress,
         workspace: MatMut<'_, f64>,
     ) -> Result<BandPairs> {
+        // A caller's workspace is sized for the usual basis (a sliced solve's result).
+        self.memory_bound = false;
         self.solve_band_into_try(k, sized_for, progress, workspace)?
             .ok_or_else(filter_without_window)
     }
 
     /// [`Self::solve_band_into`]; None when a filtered solve finds fewer than k
     /// eigenvalues below its window's edge (its caller then solves without the filter).
+    /// The workspace is [`Self::band_workspace_columns`] wide at least.
     fn solve_band_into_try(
         &mut self,
         k: usize,
@@ -518,7 +512,7 @@ impl ShiftInvertLanczos<'_> {
         self.ensure_factor()?;
         let n = self.op.n();
         let b = self.block_size();
-        let columns = Self::workspace_columns(k, sized_for, b);
+        let columns = self.band_workspace_columns(k, sized_for);
         if workspace.nrows() != n || workspace.ncols() < columns {
             return Err(Error::Numerical(format!(
                 "eigensolver workspace of {} columns, {columns} needed",
@@ -695,8 +689,12 @@ impl ShiftInvertLanczos<'_> {
             };
             let t = Instant::now();
             restart_in_place(v.as_mut(), s.as_ref().subcols(0, kept), m_used, ortho.par);
-            let residual_block = v.as_ref().subcols(m_used, b).to_owned();
-            v.as_mut().subcols_mut(kept, b).copy_from(&residual_block);
+            // The residual block moves down beside the kept vectors (kept + b ≤ m_used: the
+            // two ranges are disjoint, so no copy of it is needed).
+            {
+                let (head, tail) = v.as_mut().split_at_col_mut(m_used);
+                head.subcols_mut(kept, b).copy_from(tail.rb().subcols(0, b));
+            }
             h.fill(0.0);
             for i in 0..kept {
                 h[(i, i)] = theta[i];
@@ -709,19 +707,37 @@ impl ShiftInvertLanczos<'_> {
             start = kept;
             stats.rayleigh_ritz_seconds += t.elapsed().as_secs_f64();
             if done {
+                // The block scratch is not needed again: the f64 check, and a polish step,
+                // allocate theirs in its place.
+                drop(std::mem::replace(&mut z, Mat::new()));
+                drop(terms.take());
                 let t = Instant::now();
                 self.to_mesh_order(&frame, v.as_mut().subcols_mut(0, k));
-                let y = v.as_ref().subcols(0, k);
-                let (mut values, mut residuals) =
-                    rayleigh_quotients_and_residuals_above(self.op, y, self.lambda1());
+                let (mut values, mut residuals) = {
+                    // The basis' free columns hold the check's products.
+                    let (y, free) = v.as_mut().split_at_col_mut(k);
+                    rayleigh_quotients_and_residuals_in(self.op, y.rb(), self.lambda1(), Some(free))
+                };
                 let mut worst = residuals.iter().cloned().fold(0.0, f64::max);
                 if worst > self.options.tolerance {
                     // Rounding in the factor (about ε·cond(L + σM)) can leave residuals above
                     // the target on fine, irregular meshes whatever the Krylov estimate says
                     // (the 435k dragon: 2e-7): one step of refined inverse iteration with
-                    // Rayleigh–Ritz removes it (dragon: 1.9e-9).
-                    (values, residuals) = self.polish(v.as_mut(), k);
+                    // Rayleigh–Ritz removes it (dragon: 1.9e-9). Only the rough pairs take
+                    // the step (17 of 100 on the 2.62M sphere), the Rayleigh–Ritz is over
+                    // all; where that is not enough, every pair takes it.
+                    let rough: Vec<usize> = (0..k)
+                        .filter(|&j| residuals[j] > POLISH_ABOVE * self.options.tolerance)
+                        .collect();
+                    (values, residuals) = self.polish(v.as_mut(), k, &rough);
                     worst = residuals.iter().cloned().fold(0.0, f64::max);
+                    stats.polished_pairs = rough.len();
+                    if worst > self.options.tolerance && rough.len() < k {
+                        let all: Vec<usize> = (0..k).collect();
+                        (values, residuals) = self.polish(v.as_mut(), k, &all);
+                        worst = residuals.iter().cloned().fold(0.0, f64::max);
+                        stats.polished_pairs = k;
+                    }
                     stats.polished = true;
                 }
                 stats.residual_seconds += t.elapsed().as_secs_f64();
@@ -759,6 +775,16 @@ impl ShiftInvertLanczos<'_> {
         )))
     }
 }
+
+/// A plain band solve whose basis of 3k columns would take more than this is memory-bound:
+/// it takes a basis of 2k in blocks of [`MEMORY_BOUND_BLOCK`]. On the 655k sphere at
+/// k = 100 (a 3k basis of 1.6 GB) both cost the same time (33.4 s against 33.5–40.2 s;
+/// 424 operator applications against 528) with 30% less memory; past a few GB the memory
+/// is what decides which meshes a machine can take (2.62M vertices: 11.0 → 8.0 GB).
+const MEMORY_BOUND_BASIS_BYTES: f64 = 2.0 * (1u64 << 30) as f64;
+
+/// The widest block of a memory-bound solve.
+const MEMORY_BOUND_BLOCK: usize = 8;
 
 /// The coordinates a band solve's basis is kept in ([`ShiftInvertLanczos::frame`]).
 struct Frame<'m> {
@@ -844,6 +870,52 @@ pub(super) mod tests {
     /// The band solver with default options.
     pub(in crate::eigen) fn default_solver(op: &LaplaceBeltrami) -> ShiftInvertLanczos<'_> {
         ShiftInvertLanczos::new(op, EigenOptions::default(), &Progress::hidden()).unwrap()
+    }
+
+    /// The largest |ΦᵀMΦ − I| entry.
+    pub(super) fn orthonormality_error(op: &LaplaceBeltrami, y: MatRef<'_, f64>) -> f64 {
+        let mut my = Mat::<f64>::zeros(y.nrows(), y.ncols());
+        mass_apply(&op.mass, y, my.as_mut());
+        let g = y.transpose() * &my;
+        let mut worst = 0.0f64;
+        for j in 0..g.ncols() {
+            for i in 0..g.nrows() {
+                let target = if i == j { 1.0 } else { 0.0 };
+                worst = worst.max((g[(i, j)] - target).abs());
+            }
+        }
+        worst
+    }
+
+    /// A memory-bound band solve (its threshold lowered to make the 10k sphere one) takes
+    /// a basis of 2k in blocks of 8 and returns the usual solve's pairs: eigenvalues to
+    /// 1e-10, residuals within the tolerance, M-orthonormal to 1e-10.
+    #[test]
+    fn a_memory_bound_band_solve_matches_the_usual_one() {
+        let op = sphere_10k();
+        let k = 100;
+        let hidden = Progress::hidden();
+        let usual = default_solver(&op).solve_band(k, &hidden).unwrap();
+        let mut solver = default_solver(&op);
+        solver.memory_bound_bytes = 0.0;
+        solver.plan_band(k);
+        let bound = solver.solve_band(k, &hidden).unwrap();
+        assert!(
+            bound.stats.basis_size <= 2 * k + MEMORY_BOUND_BLOCK && usual.stats.basis_size >= 3 * k,
+            "bases {} (memory-bound) and {} (usual)",
+            bound.stats.basis_size,
+            usual.stats.basis_size
+        );
+        assert!(bound.max_residual() <= 1e-8, "{:e}", bound.max_residual());
+        let scale = usual.values[1];
+        for (a, b) in bound.values.iter().zip(&usual.values) {
+            assert!(
+                (a - b).abs() <= 1e-10 * a.abs().max(scale),
+                "{a} against {b}"
+            );
+        }
+        let e = orthonormality_error(&op, bound.vectors.as_ref());
+        assert!(e <= 1e-10, "ΦᵀMΦ − I up to {e:e}");
     }
 
     /// A window whose edge lies below λ_k holds fewer than k eigenvalues: the filtered solve

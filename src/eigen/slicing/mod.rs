@@ -549,6 +549,7 @@ pub(crate) fn solve(
         stats.residual_seconds += x.residual_seconds;
         stats.factor_nnz = stats.factor_nnz.max(x.factor_nnz);
         stats.polished |= x.polished;
+        stats.polished_pairs += x.polished_pairs;
     }
     stats.slices = solved
         .iter()
@@ -565,6 +566,7 @@ pub(crate) fn solve(
             operator_applications: part.stats.operator_applications,
             basis_size: part.stats.basis_size,
             polished: part.stats.polished,
+            polished_pairs: part.stats.polished_pairs,
             seconds: part.seconds,
         })
         .collect();
