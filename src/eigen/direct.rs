@@ -53,8 +53,9 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                 }
                 self.set_shift(self.op.natural_shift());
             }
-            // The band's basis and block size first: the factor is made for that block.
-            self.plan_band(k);
+            // The band's basis and block size first: the factor is made for that block (and
+            // a solve the memory cannot hold is refused before it).
+            self.plan_band(k)?;
             self.ensure_factor_shown(progress)?;
             let mut pairs = self.solve_band(k, progress)?;
             pairs.stats.slicing = slicing_report;

@@ -29,6 +29,27 @@ pub(crate) fn check_solve_memory(n: usize, k: usize, dense: bool, columns: usize
     check_memory(bytes, &format!("k = {k} on {n} vertices"))
 }
 
+/// [`check_memory`] for a band solve before its factor is made, from the symbolic factor's
+/// `factor_entries`: the factorisation holds faer's values beside the solver's copy of them
+/// and then the copy beside its subtree-split renumbering (25 bytes an entry, measured), the
+/// Lanczos phase the copy and the symbolic factor (14) beside `columns` vectors of n (the
+/// 2.62M sphere: 4.7 and 7.6 GB estimated beside the mesh, 4.7 and 7.2 GB measured). A
+/// request past the memory there is then refused in seconds, not killed during the
+/// factorisation.
+pub(crate) fn check_band_memory(
+    n: usize,
+    k: usize,
+    factor_entries: usize,
+    columns: usize,
+) -> Result<()> {
+    let factor = factor_entries as f64;
+    let bytes = (25.0 * factor).max(14.0 * factor + 8.0 * n as f64 * columns as f64);
+    check_memory(
+        bytes,
+        &format!("k = {k} on {n} vertices (its factor included)"),
+    )
+}
+
 fn check_memory(bytes: f64, what: &str) -> Result<()> {
     let available = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| {
         let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
@@ -187,5 +208,25 @@ pub fn machine_info() -> MachineInfo {
         cores: std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A band whose factor alone no machine holds (10¹² entries by its symbolic analysis) is
+    /// refused, the factor named, before anything is allocated; a small one passes (Linux:
+    /// elsewhere memory is not checked).
+    #[test]
+    #[cfg(target_os = "linux")]
+    fn a_band_solve_is_refused_for_its_factor_before_factorising() {
+        let err = check_band_memory(1000, 10, 1_000_000_000_000, 40).unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            matches!(err, Error::OutOfMemory(_)) && msg.contains("its factor included"),
+            "{msg}"
+        );
+        check_band_memory(1000, 10, 10_000, 40).unwrap();
     }
 }

@@ -12,7 +12,9 @@ pub(crate) mod filter;
 mod polish;
 use super::base::columns::{mass_apply, restart_in_place, sort_pairs_in_place};
 use super::base::dense::{self, DENSE_MAX_VERTICES, use_dense};
-use super::base::machine::{available_cores, check_solve_memory, parallelism, split_columns};
+use super::base::machine::{
+    available_cores, check_band_memory, check_solve_memory, parallelism, split_columns,
+};
 use super::base::ortho::BlockOrtho;
 use super::base::random::SplitMix64;
 use super::base::residual::rayleigh_quotients_and_residuals_in;
@@ -317,8 +319,19 @@ impl<'a> ShiftInvertLanczos<'a> {
 
     /// Sizes a plain band solve of k pairs before its factor is made (the factor is split
     /// for a memory-bound solve's narrow blocks).
-    pub(crate) fn plan_band(&mut self, k: usize) {
-        self.memory_bound = self.memory_bound_for(k, k);
+    /// Refuses, before the factor is made, a solve the memory here cannot hold.
+    pub(crate) fn plan_band(&mut self, k: usize) -> Result<()> {
+        self.plan_band_sized(k, k)
+    }
+
+    fn plan_band_sized(&mut self, k: usize, sized_for: usize) -> Result<()> {
+        self.memory_bound = self.memory_bound_for(k, sized_for);
+        if self.factor.is_none() && !self.solved_densely() {
+            let entries = self.symbolic()?.len_val();
+            let columns = self.band_workspace_columns(k, sized_for) + 4 * self.block_size();
+            check_band_memory(self.op.n(), k, entries, columns)?;
+        }
+        Ok(())
     }
 
     /// [`Self::workspace_columns`] for this solver: a basis of 2k where memory-bound.
@@ -443,7 +456,7 @@ impl ShiftInvertLanczos<'_> {
     ) -> Result<Option<Eigenpairs>> {
         check_k(self.op, k)?;
         let n = self.op.n();
-        self.memory_bound = self.memory_bound_for(k, sized_for);
+        self.plan_band_sized(k, sized_for)?;
         // The factor first: the block size depends on it.
         self.ensure_factor()?;
         let columns = self.band_workspace_columns(k, sized_for);
@@ -898,7 +911,7 @@ pub(super) mod tests {
         let usual = default_solver(&op).solve_band(k, &hidden).unwrap();
         let mut solver = default_solver(&op);
         solver.memory_bound_bytes = 0.0;
-        solver.plan_band(k);
+        solver.plan_band(k).unwrap();
         let bound = solver.solve_band(k, &hidden).unwrap();
         assert!(
             bound.stats.basis_size <= 2 * k + MEMORY_BOUND_BLOCK && usual.stats.basis_size >= 3 * k,
