@@ -15,9 +15,6 @@ pub(crate) fn parallelism(threads: usize) -> faer::Par {
     }
 }
 
-/// Refuses a solve whose working set (`bytes`, estimated) exceeds the memory this machine
-/// has available (Linux `MemAvailable`; unchecked elsewhere), before anything is allocated:
-/// an allocation that large would abort the process instead of giving an error.
 /// [`check_memory`] for a solve of `k` pairs on `n` vertices: dense (the matrix, its
 /// eigenvectors and workspace, 24·n² bytes) or iterative with `columns` f64 vectors of n.
 pub(crate) fn check_solve_memory(n: usize, k: usize, dense: bool, columns: usize) -> Result<()> {
@@ -26,8 +23,11 @@ pub(crate) fn check_solve_memory(n: usize, k: usize, dense: bool, columns: usize
     } else {
         8.0 * n as f64 * columns as f64
     };
-    check_memory(bytes, &format!("k = {k} on {n} vertices"))
+    check_memory(bytes, &format!("k = {k} on {n} vertices"), FEWER_PAIRS)
 }
+
+/// What to do when the pairs' own memory is what does not fit.
+const FEWER_PAIRS: &str = "ask for fewer eigenpairs (for the ADF: a larger t)";
 
 /// [`check_memory`] for a band solve before its factor is made, from the symbolic factor's
 /// `factor_entries`: the factorisation holds faer's values beside the solver's copy of them
@@ -43,24 +43,42 @@ pub(crate) fn check_band_memory(
     columns: usize,
 ) -> Result<()> {
     let factor = factor_entries as f64;
-    let bytes = (25.0 * factor).max(14.0 * factor + 8.0 * n as f64 * columns as f64);
+    let factorising = 25.0 * factor;
+    let bytes = factorising.max(14.0 * factor + 8.0 * n as f64 * columns as f64);
+    let alone = format!(
+        "the factorisation alone needs about {:.1} GB ({:.0} M factor entries): use a \
+         machine with more memory or a coarser mesh",
+        factorising / 1e9,
+        factor / 1e6
+    );
+    let hint = match available_bytes() {
+        Some(available) if factorising > available => alone.as_str(),
+        _ => FEWER_PAIRS,
+    };
     check_memory(
         bytes,
         &format!("k = {k} on {n} vertices (its factor included)"),
+        hint,
     )
 }
 
-fn check_memory(bytes: f64, what: &str) -> Result<()> {
-    let available = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| {
-        let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
-        line.split_whitespace().nth(1)?.parse::<f64>().ok()
-    });
-    match available {
-        Some(kb) if bytes > kb * 1024.0 => Err(Error::OutOfMemory(format!(
-            "{what} needs about {:.1} GB of memory but {:.1} GB are available; ask for fewer \
-             eigenpairs (for the ADF: a larger t)",
+/// Linux's `MemAvailable` in bytes (None elsewhere).
+fn available_bytes() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    Some(line.split_whitespace().nth(1)?.parse::<f64>().ok()? * 1024.0)
+}
+
+/// Refuses a solve whose working set (`bytes`, estimated) exceeds the memory this machine
+/// has available (Linux `MemAvailable`; unchecked elsewhere), before anything is allocated:
+/// an allocation that large would abort the process instead of giving an error. `hint`
+/// says what to do instead.
+fn check_memory(bytes: f64, what: &str, hint: &str) -> Result<()> {
+    match available_bytes() {
+        Some(available) if bytes > available => Err(Error::OutOfMemory(format!(
+            "{what} needs about {:.1} GB of memory but {:.1} GB are available; {hint}",
             bytes / 1e9,
-            kb * 1024.0 / 1e9
+            available / 1e9
         ))),
         _ => Ok(()),
     }
@@ -224,9 +242,14 @@ mod tests {
         let err = check_band_memory(1000, 10, 1_000_000_000_000, 40).unwrap_err();
         let msg = err.to_string();
         assert!(
-            matches!(err, Error::OutOfMemory(_)) && msg.contains("its factor included"),
+            matches!(err, Error::OutOfMemory(_))
+                && msg.contains("its factor included")
+                && msg.contains("the factorisation alone needs about 25000.0 GB"),
             "{msg}"
         );
+        // Where the factor fits but the basis does not, fewer pairs is the advice.
+        let err = check_band_memory(1_000_000_000, 10, 1000, 1000).unwrap_err();
+        assert!(err.to_string().contains(FEWER_PAIRS), "{err}");
         check_band_memory(1000, 10, 10_000, 40).unwrap();
     }
 }
