@@ -76,7 +76,7 @@ impl ShiftInvertLanczos<'_> {
                 x.rb_mut().col_mut(c).copy_from(y.rb().col(j));
             }
             // Solves a block's width at a time: the factor's solve buffers are the
-            // iteration's (wider chunks took 0.3 GB more on 2.62M vertices).
+            // iteration's (a wider chunk would add one N×8 buffer per group of 8).
             let width = work.ncols().min(self.block_size()).min(rough.len().max(1));
             for c0 in (0..rough.len()).step_by(width) {
                 let c = width.min(rough.len() - c0);
