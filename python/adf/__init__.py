@@ -178,7 +178,8 @@ def eigen(
     tolerance : target relative residual ``‖Lφ − λMφ‖ / (max(λ, λ₁)‖Mφ‖)``, in (0, 1)
     threads : cores the solve may use (0 = all); use 1 when running one solve per core
     seed : seed of the random start block (results are reproducible for a given seed)
-    block_size : Krylov block size (a Chebyshev-filtered solve with a small factor uses at most 8)
+    block_size : Krylov block size (at most 8 in a Chebyshev-filtered solve with a small
+        factor, and in a memory-bound one: a basis of 3k over 2 GiB, which then takes 2k)
     adapter : GPU adapter name substring (default: ``ADF_ADAPTER``, else the best adapter)
     components : ``"largest"`` (keep the largest component by area), ``"error"`` (refuse
         meshes of several components); ``"each"`` is accepted when one component remains
