@@ -29,7 +29,10 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
                     slicing::Sliced::Fallback(report) => slicing_report = Some(report),
                 }
             }
-            if self.sigma > 0.0 && !self.solved_densely() {
+            // A memory-bound band takes its smaller basis unfiltered: the filtered solve's
+            // basis of 3k is what does not fit (k = 300 on 2.62M vertices: 20.8 GB of basis
+            // against 13.4 GB for the memory-bound one).
+            if self.sigma > 0.0 && !self.solved_densely() && !self.memory_bound_band(k) {
                 let nnz = self.symbolic()?.len_val();
                 if let Some((filter, sigma)) = Filter::for_band(self.op, k, nnz) {
                     self.set_shift(sigma);
@@ -67,6 +70,35 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Where the band is memory-bound (its threshold lowered), the request the filter would
+    /// take (k = 200 on the 10k sphere, see the next test) is solved plainly in the smaller
+    /// basis, with the filtered solve's eigenvalues to 1e-10.
+    #[test]
+    fn a_memory_bound_band_is_not_filtered() {
+        let op = sphere_10k();
+        let k = 200;
+        let hidden = Progress::hidden();
+        let filtered = default_solver(&op).solve(k, &hidden).unwrap();
+        assert!(filtered.stats.method.contains("Chebyshev"));
+        let mut solver = default_solver(&op);
+        solver.lower_memory_bound_for_tests();
+        let bound = solver.solve(k, &hidden).unwrap();
+        assert!(
+            !bound.stats.method.contains("Chebyshev") && bound.stats.basis_size <= 2 * k + 8,
+            "{} with a basis of {}",
+            bound.stats.method,
+            bound.stats.basis_size
+        );
+        assert!(bound.max_residual() <= 1e-8, "{:e}", bound.max_residual());
+        let scale = filtered.values[1];
+        for (a, b) in bound.values.iter().zip(&filtered.values) {
+            assert!(
+                (a - b).abs() <= 1e-10 * a.abs().max(scale),
+                "{a} against {b}"
+            );
+        }
+    }
     use crate::eigen::lanczos::filter::FILTER_BLOCK;
     use crate::eigen::lanczos::tests::{default_solver, sphere_10k};
 

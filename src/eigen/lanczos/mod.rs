@@ -334,6 +334,17 @@ impl<'a> ShiftInvertLanczos<'a> {
         Ok(())
     }
 
+    /// Whether a plain band solve of k pairs here would be memory-bound.
+    pub(crate) fn memory_bound_band(&self, k: usize) -> bool {
+        self.filter.is_none() && self.memory_bound_for(k, k)
+    }
+
+    /// Makes every band solve memory-bound (for tests on small meshes).
+    #[cfg(test)]
+    pub(crate) fn lower_memory_bound_for_tests(&mut self) {
+        self.memory_bound_bytes = 0.0;
+    }
+
     /// [`Self::workspace_columns`] for this solver: a basis of 2k where memory-bound.
     fn band_workspace_columns(&self, k: usize, sized_for: usize) -> usize {
         let ratio = if self.memory_bound { 2 } else { 3 };
@@ -910,7 +921,7 @@ pub(super) mod tests {
         let hidden = Progress::hidden();
         let usual = default_solver(&op).solve_band(k, &hidden).unwrap();
         let mut solver = default_solver(&op);
-        solver.memory_bound_bytes = 0.0;
+        solver.lower_memory_bound_for_tests();
         solver.plan_band(k).unwrap();
         let bound = solver.solve_band(k, &hidden).unwrap();
         assert!(
