@@ -70,6 +70,8 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::eigen::lanczos::filter::FILTER_BLOCK;
+    use crate::eigen::lanczos::tests::{assert_same_values, default_solver, sphere_10k};
 
     /// Where the band is memory-bound (its threshold lowered), the request the filter would
     /// take (k = 200 on the 10k sphere, see the next test) is solved plainly in the smaller
@@ -91,16 +93,8 @@ mod tests {
             bound.stats.basis_size
         );
         assert!(bound.max_residual() <= 1e-8, "{:e}", bound.max_residual());
-        let scale = filtered.values[1];
-        for (a, b) in bound.values.iter().zip(&filtered.values) {
-            assert!(
-                (a - b).abs() <= 1e-10 * a.abs().max(scale),
-                "{a} against {b}"
-            );
-        }
+        assert_same_values(&bound.values, &filtered.values);
     }
-    use crate::eigen::lanczos::filter::FILTER_BLOCK;
-    use crate::eigen::lanczos::tests::{default_solver, sphere_10k};
 
     /// The 10,242-vertex sphere at k = 200 takes the filtered path, and agrees with plain
     /// shift-invert: eigenvalues to 1e-10 (relative to max(λ, λ₁)), residuals ≤ 1e-8, the
@@ -126,13 +120,7 @@ mod tests {
             filtered.max_residual()
         );
         assert!(plain.max_residual() <= 1e-8);
-        let scale = plain.values[1];
-        for (a, b) in filtered.values.iter().zip(&plain.values) {
-            assert!(
-                (a - b).abs() <= 1e-10 * a.abs().max(scale),
-                "{a} against {b}"
-            );
-        }
+        assert_same_values(&filtered.values, &plain.values);
         // Clusters: a gap of more than 10% of λ separates l from l + 1 (l(l+1) grows by 2l+2).
         let mut sizes = vec![1];
         for w in filtered.values.windows(2) {

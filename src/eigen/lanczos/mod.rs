@@ -896,6 +896,18 @@ pub(super) mod tests {
         ShiftInvertLanczos::new(op, EigenOptions::default(), &Progress::hidden()).unwrap()
     }
 
+    /// Eigenvalues equal to 1e-10 relative to max(λ, λ₁), λ₁ the second of `want`.
+    pub(in crate::eigen) fn assert_same_values(got: &[f64], want: &[f64]) {
+        assert_eq!(got.len(), want.len());
+        let scale = want[1];
+        for (a, b) in got.iter().zip(want) {
+            assert!(
+                (a - b).abs() <= 1e-10 * a.abs().max(scale),
+                "{a} against {b}"
+            );
+        }
+    }
+
     /// The largest |ΦᵀMΦ − I| entry.
     pub(super) fn orthonormality_error(op: &LaplaceBeltrami, y: MatRef<'_, f64>) -> f64 {
         let mut my = Mat::<f64>::zeros(y.nrows(), y.ncols());
@@ -931,13 +943,7 @@ pub(super) mod tests {
             usual.stats.basis_size
         );
         assert!(bound.max_residual() <= 1e-8, "{:e}", bound.max_residual());
-        let scale = usual.values[1];
-        for (a, b) in bound.values.iter().zip(&usual.values) {
-            assert!(
-                (a - b).abs() <= 1e-10 * a.abs().max(scale),
-                "{a} against {b}"
-            );
-        }
+        assert_same_values(&bound.values, &usual.values);
         let e = orthonormality_error(&op, bound.vectors.as_ref());
         assert!(e <= 1e-10, "ΦᵀMΦ − I up to {e:e}");
     }

@@ -135,7 +135,9 @@ impl ShiftInvertLanczos<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::{default_solver, orthonormality_error, sphere_10k};
+    use super::super::tests::{
+        assert_same_values, default_solver, orthonormality_error, sphere_10k,
+    };
     use super::*;
     use crate::eigen::base::random::SplitMix64;
     use crate::progress::Progress;
@@ -175,13 +177,7 @@ mod tests {
             assert_eq!(in_scratch, own);
             let worst = residuals.iter().cloned().fold(0.0, f64::max);
             assert!(worst <= 1e-8, "residual {worst:e} after polishing");
-            let scale = pairs.values[1];
-            for (a, b) in values.iter().zip(&pairs.values) {
-                assert!(
-                    (a - b).abs() <= 1e-10 * a.abs().max(scale),
-                    "{a} against {b}"
-                );
-            }
+            assert_same_values(&values, &pairs.values);
             let e = orthonormality_error(&op, v.as_ref().subcols(0, k));
             assert!(e <= 1e-10, "ΦᵀMΦ − I up to {e:e}");
         }
