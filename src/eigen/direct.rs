@@ -32,7 +32,7 @@ impl EigenSolver for ShiftInvertLanczos<'_> {
             // A memory-bound band takes its smaller basis unfiltered: the filtered solve's
             // basis of 3k is what does not fit (k = 300 on 2.62M vertices: 20.8 GB of basis
             // against 13.4 GB for the memory-bound one).
-            if self.sigma > 0.0 && !self.solved_densely() && !self.memory_bound_band(k) {
+            if self.sigma > 0.0 && !self.solved_densely() && !self.memory_bound_for(k, k) {
                 let nnz = self.symbolic()?.len_val();
                 if let Some((filter, sigma)) = Filter::for_band(self.op, k, nnz) {
                     self.set_shift(sigma);

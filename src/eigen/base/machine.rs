@@ -23,7 +23,9 @@ pub(crate) fn check_solve_memory(n: usize, k: usize, dense: bool, columns: usize
     } else {
         8.0 * n as f64 * columns as f64
     };
-    check_memory(bytes, &format!("k = {k} on {n} vertices"), FEWER_PAIRS)
+    check_memory(bytes, &format!("k = {k} on {n} vertices"), |_| {
+        FEWER_PAIRS.into()
+    })
 }
 
 /// What to do when the pairs' own memory is what does not fit.
@@ -45,20 +47,21 @@ pub(crate) fn check_band_memory(
     let factor = factor_entries as f64;
     let factorising = 25.0 * factor;
     let bytes = factorising.max(14.0 * factor + 8.0 * n as f64 * columns as f64);
-    let alone = format!(
-        "the factorisation alone needs about {:.1} GB ({:.0} M factor entries): use a \
-         machine with more memory or a coarser mesh",
-        factorising / 1e9,
-        factor / 1e6
-    );
-    let hint = match available_bytes() {
-        Some(available) if factorising > available => alone.as_str(),
-        _ => FEWER_PAIRS,
-    };
     check_memory(
         bytes,
         &format!("k = {k} on {n} vertices (its factor included)"),
-        hint,
+        |available| {
+            if factorising > available {
+                format!(
+                    "the factorisation alone needs about {:.1} GB ({:.0} M factor entries): \
+                     use a machine with more memory or a coarser mesh",
+                    factorising / 1e9,
+                    factor / 1e6
+                )
+            } else {
+                FEWER_PAIRS.into()
+            }
+        },
     )
 }
 
@@ -72,13 +75,14 @@ fn available_bytes() -> Option<f64> {
 /// Refuses a solve whose working set (`bytes`, estimated) exceeds the memory this machine
 /// has available (Linux `MemAvailable`; unchecked elsewhere), before anything is allocated:
 /// an allocation that large would abort the process instead of giving an error. `hint`
-/// says what to do instead.
-fn check_memory(bytes: f64, what: &str, hint: &str) -> Result<()> {
+/// says what to do instead, given the bytes available.
+fn check_memory(bytes: f64, what: &str, hint: impl FnOnce(f64) -> String) -> Result<()> {
     match available_bytes() {
         Some(available) if bytes > available => Err(Error::OutOfMemory(format!(
-            "{what} needs about {:.1} GB of memory but {:.1} GB are available; {hint}",
+            "{what} needs about {:.1} GB of memory but {:.1} GB are available; {}",
             bytes / 1e9,
-            available / 1e9
+            available / 1e9,
+            hint(available)
         ))),
         _ => Ok(()),
     }

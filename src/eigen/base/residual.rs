@@ -3,6 +3,7 @@
 //! `‖Lφ − λMφ‖ / (max(λ, λ₁)·‖Mφ‖)`.
 
 use super::machine::{available_cores, split_columns};
+use super::team;
 use crate::operator::{LaplaceBeltrami, Mass, STIFFNESS_COLUMNS};
 use faer::prelude::*;
 use faer::{Mat, MatMut, MatRef};
@@ -121,7 +122,7 @@ fn residual_parts_at(
         .map(|t| groups * t / threads..groups * (t + 1) / threads)
         .collect();
     let width = threads * STIFFNESS_COLUMNS;
-    let mut own = Mat::<f64>::new();
+    let mut own: Mat<f64>;
     let buffers = match scratch {
         Some(s) if s.nrows() == n && s.ncols() >= width => s.subcols_mut(0, width),
         _ => {
@@ -129,51 +130,38 @@ fn residual_parts_at(
             own.as_mut()
         }
     };
-    let buffers: Vec<MatMut<'_, f64>> = split_columns(buffers, threads)
+    let runs: Vec<_> = runs
         .into_iter()
-        .map(|(_, b)| b)
+        .zip(split_columns(buffers, threads).into_iter().map(|(_, b)| b))
         .collect();
-    let per_run: Vec<Vec<[f64; 3]>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = runs
-            .into_iter()
-            .zip(buffers)
-            .map(|(run, mut lx)| {
-                scope.spawn(move || {
-                    let mut mx = match op.mass {
-                        Mass::Lumped(_) => Vec::new(),
-                        Mass::Fem(_) => vec![0.0; n],
-                    };
-                    let mut parts = Vec::new();
-                    for group in run {
-                        let g = group * STIFFNESS_COLUMNS;
-                        let w = STIFFNESS_COLUMNS.min(k - g);
-                        let x = vectors.subcols(g, w);
-                        stiffness_apply_seq(op, x, lx.rb_mut().subcols_mut(0, w));
-                        for c in 0..w {
-                            let (xc, lxc) = (column(x, c), column(lx.rb(), c));
-                            let lambda = values.map(|v| v[g + c]);
-                            parts.push(match &op.mass {
-                                Mass::Lumped(d) => residual_norms_lumped(xc, lxc, d, lambda),
-                                Mass::Fem(_) => {
-                                    op.mass.apply(xc, &mut mx);
-                                    match lambda {
-                                        Some(lambda) => residual_norms_at(lambda, lxc, &mx),
-                                        None => residual_norms_from(xc, lxc, &mx),
-                                    }
-                                }
-                            });
+    let per_run = team::map(runs, |(run, mut lx)| {
+        let mut mx = match op.mass {
+            Mass::Lumped(_) => Vec::new(),
+            Mass::Fem(_) => vec![0.0; n],
+        };
+        let mut parts = Vec::new();
+        for group in run {
+            let g = group * STIFFNESS_COLUMNS;
+            let w = STIFFNESS_COLUMNS.min(k - g);
+            let x = vectors.subcols(g, w);
+            stiffness_apply_seq(op, x, lx.rb_mut().subcols_mut(0, w));
+            for c in 0..w {
+                let (xc, lxc) = (column(x, c), column(lx.rb(), c));
+                let lambda = values.map(|v| v[g + c]);
+                parts.push(match &op.mass {
+                    Mass::Lumped(d) => residual_norms_lumped(xc, lxc, d, lambda),
+                    Mass::Fem(_) => {
+                        op.mass.apply(xc, &mut mx);
+                        match lambda {
+                            Some(lambda) => residual_norms_at(lambda, lxc, &mx),
+                            None => residual_norms_from(xc, lxc, &mx),
                         }
                     }
-                    parts
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("residual worker"))
-            .collect()
+                });
+            }
+        }
+        parts
     });
-    drop(own);
     per_run.into_iter().flatten().collect()
 }
 

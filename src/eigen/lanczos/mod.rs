@@ -310,7 +310,7 @@ impl<'a> ShiftInvertLanczos<'a> {
 
     /// Whether a plain band solve of `k` pairs (not a slice's, not filtered) on this mesh is
     /// memory-bound: its usual basis of 3k columns would pass [`MEMORY_BOUND_BASIS_BYTES`].
-    fn memory_bound_for(&self, k: usize, sized_for: usize) -> bool {
+    pub(crate) fn memory_bound_for(&self, k: usize, sized_for: usize) -> bool {
         let columns = 3.0 * sized_for.max(k) as f64;
         !self.slice
             && self.filter.is_none()
@@ -318,8 +318,8 @@ impl<'a> ShiftInvertLanczos<'a> {
     }
 
     /// Sizes a plain band solve of k pairs before its factor is made (the factor is split
-    /// for a memory-bound solve's narrow blocks).
-    /// Refuses, before the factor is made, a solve the memory here cannot hold.
+    /// for a memory-bound solve's narrow blocks), and refuses one the memory here cannot
+    /// hold.
     pub(crate) fn plan_band(&mut self, k: usize) -> Result<()> {
         self.plan_band_sized(k, k)
     }
@@ -332,11 +332,6 @@ impl<'a> ShiftInvertLanczos<'a> {
             check_band_memory(self.op.n(), k, entries, columns)?;
         }
         Ok(())
-    }
-
-    /// Whether a plain band solve of k pairs here would be memory-bound.
-    pub(crate) fn memory_bound_band(&self, k: usize) -> bool {
-        self.filter.is_none() && self.memory_bound_for(k, k)
     }
 
     /// Makes every band solve memory-bound (for tests on small meshes).
@@ -748,7 +743,7 @@ impl ShiftInvertLanczos<'_> {
                     // the target on fine, irregular meshes whatever the Krylov estimate says
                     // (the 435k dragon: 2e-7): one step of refined inverse iteration with
                     // Rayleigh–Ritz removes it (dragon: 1.9e-9). Only the rough pairs take
-                    // the step (17 of 100 on the 2.62M sphere), the Rayleigh–Ritz is over
+                    // the step (18–19 of 100 on the 2.62M sphere), the Rayleigh–Ritz is over
                     // all; where that is not enough, every pair takes it.
                     let rough: Vec<usize> = (0..k)
                         .filter(|&j| residuals[j] > POLISH_ABOVE * self.options.tolerance)
@@ -804,7 +799,7 @@ impl ShiftInvertLanczos<'_> {
 /// it takes a basis of 2k in blocks of [`MEMORY_BOUND_BLOCK`]. On the 655k sphere at
 /// k = 100 (a 3k basis of 1.6 GB) both cost the same time (33.4 s against 33.5–40.2 s;
 /// 424 operator applications against 528) with 30% less memory; past a few GB the memory
-/// is what decides which meshes a machine can take (2.62M vertices: 11.0 → 8.0 GB).
+/// is what decides which meshes a machine can take (2.62M vertices: 11.0 → 7.66 GB).
 const MEMORY_BOUND_BASIS_BYTES: f64 = 2.0 * (1u64 << 30) as f64;
 
 /// The widest block of a memory-bound solve.
