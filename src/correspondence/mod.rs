@@ -48,10 +48,12 @@ pub struct MatchOptions {
     pub k_fit: usize,
     /// Pairs ZoomOut grows the map to (each shape's eigenpairs: this many).
     pub k_max: usize,
-    /// Pairs added per ZoomOut step.
+    /// Pairs added per ZoomOut step (5: with steps of 10 the development pairs' mean error
+    /// was 0.0182 against 0.0178).
     pub step: usize,
     /// Target vertices the intermediate ZoomOut steps are estimated on (all if fewer); they map
-    /// onto 4× as many source vertices.
+    /// onto about 4× as many source vertices (4000: with 2000 the development pairs' mean
+    /// error was 0.0184 against 0.0178).
     pub sample: usize,
     /// Weight of commutativity with the Laplacians, relative to descriptor preservation.
     pub mu: f64,
@@ -76,8 +78,8 @@ impl Default for MatchOptions {
         MatchOptions {
             k_fit: 30,
             k_max: 100,
-            step: 10,
-            sample: 2000,
+            step: 5,
+            sample: 4000,
             mu: 0.1,
             descriptors: 32,
             landmarks: 12,
@@ -120,7 +122,10 @@ pub struct Shape {
     pub landmarks: LandmarkSet,
     /// Total area.
     pub area: f64,
-    /// Seconds: eigenpairs, descriptors, landmarks.
+    /// Vertices in farthest-point order, as many as a match's samples need: each prefix is
+    /// spread evenly over the shape (see [`Shape::sample`]).
+    pub spread: Vec<u32>,
+    /// Seconds: eigenpairs, descriptors, landmarks (with the farthest-point order).
     pub seconds: [f64; 3],
 }
 
@@ -186,6 +191,7 @@ impl Shape {
 
         let tic = Instant::now();
         let landmarks = landmark_set(mesh, &pairs.values, &basis, &adf, area, options)?;
+        let spread = farthest_points(mesh, options.sample.max(COARSE_SAMPLE));
         let landmark_seconds = tic.elapsed().as_secs_f64();
         Ok(Shape {
             mesh: mesh.clone(),
@@ -193,8 +199,27 @@ impl Shape {
             descriptors: all,
             landmarks,
             area,
+            spread,
             seconds: [eigen_seconds, descriptor_seconds, landmark_seconds],
         })
+    }
+}
+
+impl Shape {
+    /// `count` of the shape's vertices spread evenly over it, sorted (None: all of them).
+    pub fn sample(&self, count: usize) -> Option<Vec<u32>> {
+        if count == 0 || count >= self.basis.n() || count > self.spread.len() {
+            return None;
+        }
+        let mut out = self.spread[..count].to_vec();
+        out.sort_unstable();
+        Some(out)
+    }
+
+    /// The vertices a sample of `count` of the other shape's maps onto: about
+    /// `SOURCE_SAMPLE` times as many (None: all vertices).
+    fn candidates(&self, count: usize) -> Option<Vec<u32>> {
+        grid_sample(&self.mesh, self.area, SOURCE_SAMPLE * count)
     }
 }
 
@@ -423,9 +448,9 @@ pub struct MatchSeconds {
     pub refine: f64,
 }
 
-/// The intermediate ZoomOut steps map the target's sample onto this many times as many of
-/// the source's vertices (a denser sample than the target's, so the sampled map is not
-/// coarser than the shapes' own resolution ratio needs).
+/// The intermediate ZoomOut steps map one shape's sample onto this many times as many of
+/// the other's vertices (a denser sample, so the sampled map is not coarser than the
+/// shapes' own resolution ratio needs).
 const SOURCE_SAMPLE: usize = 4;
 
 /// Landmark assignments tried as seeds of the map.
@@ -498,8 +523,8 @@ pub fn match_shapes(
         let residual = (&(&c * &a) - &b).norm_l2() / b.norm_l2().max(1e-300);
         (c, residual)
     };
-    let coarse_target = sample_vertices(&target.mesh, COARSE_SAMPLE);
-    let coarse_source = sample_vertices(&source.mesh, 4 * COARSE_SAMPLE);
+    let coarse_target = target.sample(COARSE_SAMPLE);
+    let coarse_source = source.candidates(COARSE_SAMPLE);
     let coarse_samples = fmap::Samples {
         target: coarse_target.as_deref(),
         source: coarse_source.as_deref(),
@@ -541,8 +566,8 @@ pub fn match_shapes(
     let fit_seconds = tic.elapsed().as_secs_f64();
 
     let tic = Instant::now();
-    let target_sample = sample_vertices(&target.mesh, options.sample);
-    let source_sample = sample_vertices(&source.mesh, SOURCE_SAMPLE * options.sample);
+    let target_sample = target.sample(options.sample);
+    let source_sample = source.candidates(options.sample);
     let (c, p2p) = fmap::zoomout(
         c0.as_ref(),
         &source.basis,
@@ -633,14 +658,45 @@ fn stack_columns(a: &Mat<f64>, b: &Mat<f64>) -> Mat<f64> {
     out
 }
 
-/// `count` of a mesh's vertices spread evenly over it (farthest-point sampling in space from
-/// the vertex farthest from the centroid), so the sample does not depend on the vertex
-/// numbering, placement or scale (None: all of them).
-fn sample_vertices(mesh: &TriMesh, count: usize) -> Option<Vec<u32>> {
+/// About `count` or more of a mesh's vertices spread over it, in O(N) (farthest points would
+/// cost O(N · count), seconds for the candidates of a large mesh): the vertex nearest the
+/// centre of each occupied cell of a grid whose cells are as wide as a patch of area/count,
+/// from the bounding box's corner, so the sample depends neither on the numbering nor on the
+/// placement or scale (only a rotation changes which vertices it holds). None: all vertices,
+/// where fewer than twice `count` are there.
+fn grid_sample(mesh: &TriMesh, area: f64, count: usize) -> Option<Vec<u32>> {
+    let p = &mesh.positions;
+    if count == 0 || p.len() <= 2 * count {
+        return None;
+    }
+    let width = (area / count as f64).sqrt();
+    let low = [0, 1, 2].map(|d| p.iter().map(|x| x[d]).fold(f64::INFINITY, f64::min));
+    let mut nearest: std::collections::HashMap<[i64; 3], (f64, u32)> =
+        std::collections::HashMap::with_capacity(2 * count);
+    for (v, x) in p.iter().enumerate() {
+        let cell = [0, 1, 2].map(|d| ((x[d] - low[d]) / width).floor());
+        let offset = [0, 1, 2].map(|d| (x[d] - low[d]) / width - cell[d] - 0.5);
+        let distance = dot(offset, offset);
+        let key = cell.map(|c| c as i64);
+        let entry = nearest.entry(key).or_insert((f64::INFINITY, v as u32));
+        if distance < entry.0 {
+            *entry = (distance, v as u32);
+        }
+    }
+    let mut out: Vec<u32> = nearest.into_values().map(|(_, v)| v).collect();
+    out.sort_unstable();
+    Some(out)
+}
+
+/// Up to `count` of a mesh's vertices in farthest-point order (in space, from the vertex
+/// farthest from the centroid), so every prefix is spread evenly over the shape and none
+/// depends on the vertex numbering, placement or scale.
+fn farthest_points(mesh: &TriMesh, count: usize) -> Vec<u32> {
     let p = &mesh.positions;
     let n = p.len();
-    if count == 0 || count >= n {
-        return None;
+    let count = count.min(n);
+    if count == 0 {
+        return Vec::new();
     }
     let centre = [0, 1, 2].map(|d| p.iter().map(|x| x[d]).sum::<f64>() / n as f64);
     let far = |q: [f64; 3]| {
@@ -668,8 +724,7 @@ fn sample_vertices(mesh: &TriMesh, count: usize) -> Option<Vec<u32>> {
             nearest[v] = nearest[v].min(d(x));
         }
     }
-    out.sort_unstable();
-    Some(out)
+    out
 }
 
 /// For each input vertex, its first vertex in the prepared mesh (None: dropped).
@@ -695,4 +750,62 @@ pub fn map_to_input(
         .iter()
         .map(|v| v.map_or(-1, |v| from.vertex_origin[map[v as usize] as usize] as i64))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_grid_sample_spreads_over_the_shape_whatever_the_numbering_placement_or_scale() {
+        let mesh = crate::mesh::icosphere(5);
+        let (n, area, count) = (mesh.num_vertices(), mesh.area(), 1000);
+        let sample = grid_sample(&mesh, area, count).expect("10,242 vertices are over 2 × 1000");
+        assert!(
+            (count..=3 * count).contains(&sample.len()),
+            "{} vertices for about {count}",
+            sample.len()
+        );
+        // Every vertex lies within two cell diagonals of a sampled one.
+        let width = (area / count as f64).sqrt();
+        let farthest = mesh
+            .positions
+            .iter()
+            .map(|x| {
+                sample
+                    .iter()
+                    .map(|&s| {
+                        let d = sub(*x, mesh.positions[s as usize]);
+                        dot(d, d).sqrt()
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            farthest <= 2.0 * 3f64.sqrt() * width,
+            "{farthest} from the sample"
+        );
+
+        // Numbered backwards, scaled ×100 and shifted: the same points.
+        let mut moved = mesh.clone();
+        moved.positions = (0..n)
+            .rev()
+            .map(|v| mesh.positions[v].map(|x| 100.0 * x + 7.25))
+            .collect();
+        moved.faces = mesh
+            .faces
+            .iter()
+            .map(|f| f.map(|v| (n - 1) as u32 - v))
+            .collect();
+        let mut again: Vec<u32> = grid_sample(&moved, moved.area(), count)
+            .unwrap()
+            .iter()
+            .map(|&v| (n - 1) as u32 - v)
+            .collect();
+        again.sort_unstable();
+        assert_eq!(again, sample);
+
+        // Fewer than twice the count: every vertex.
+        assert!(grid_sample(&mesh, area, n / 2 + 1).is_none());
+    }
 }
