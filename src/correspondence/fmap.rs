@@ -179,10 +179,11 @@ pub fn nearest_rows(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> Vec<u3
             scope.spawn(move || {
                 let start = t * per;
                 let mut tile = Mat::<f32>::zeros(QUERY_TILE, POINT_TILE);
-                let mut best = vec![f32::INFINITY; QUERY_TILE];
+                let mut best = [f32::INFINITY; QUERY_TILE];
+                let mut index = [0u32; QUERY_TILE];
                 for q0 in (0..chunk.len()).step_by(QUERY_TILE) {
                     let rows = QUERY_TILE.min(chunk.len() - q0);
-                    best[..rows].fill(f32::INFINITY);
+                    best.fill(f32::INFINITY);
                     for p0 in (0..np).step_by(POINT_TILE) {
                         let cols = POINT_TILE.min(np - p0);
                         let mut t = tile.as_mut().submatrix_mut(0, 0, rows, cols);
@@ -196,16 +197,26 @@ pub fn nearest_rows(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> Vec<u3
                         );
                         for c in 0..cols {
                             let norm = point_norms[p0 + c];
-                            let col = t.rb().col(c);
-                            for r in 0..rows {
-                                let d = norm - 2.0 * col[r];
-                                if d < best[r] {
-                                    best[r] = d;
-                                    chunk[q0 + r] = (p0 + c) as u32;
-                                }
+                            let col = t
+                                .rb()
+                                .col(c)
+                                .try_as_col_major()
+                                .expect("a tile column is contiguous")
+                                .as_slice();
+                            // Branch-free, so it vectorises (the branchy scan was 8% of
+                            // ZoomOut's time on a 5k-vertex pair).
+                            let point = (p0 + c) as u32;
+                            for ((b, i), &x) in
+                                best[..rows].iter_mut().zip(&mut index[..rows]).zip(col)
+                            {
+                                let d = norm - 2.0 * x;
+                                let better = d < *b;
+                                *b = if better { d } else { *b };
+                                *i = if better { point } else { *i };
                             }
                         }
                     }
+                    chunk[q0..q0 + rows].copy_from_slice(&index[..rows]);
                 }
             });
         }
@@ -346,5 +357,35 @@ fn zoomout_to(
         }
         k = (k + step.max(1)).min(k_max);
         c = fmap_from_p2p(&p2p, source, target, k, k, rows);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::random::SplitMix64;
+
+    #[test]
+    fn nearest_rows_finds_the_nearest_point_across_tiles_and_threads() {
+        // Sizes that leave partial tiles of both kinds.
+        let (nq, np, dim) = (300, 2 * POINT_TILE + 77, 7);
+        let mut random = SplitMix64(5);
+        let queries = Mat::from_fn(nq, dim, |_, _| random.next_f64());
+        let points = Mat::from_fn(np, dim, |_, _| random.next_f64());
+        let distance = |q: usize, p: usize| {
+            (0..dim)
+                .map(|d| (queries[(q, d)] - points[(p, d)]).powi(2))
+                .sum::<f64>()
+        };
+        let found = nearest_rows(queries.as_ref(), points.as_ref());
+        for (q, &p) in found.iter().enumerate() {
+            let least = (0..np).map(|p| distance(q, p)).fold(f64::INFINITY, f64::min);
+            // f32 products: a neighbour within rounding of the nearest counts as it.
+            assert!(
+                distance(q, p as usize) <= least + 1e-5,
+                "query {q}: point {p} at {} against {least}",
+                distance(q, p as usize)
+            );
+        }
     }
 }
