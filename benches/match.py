@@ -7,8 +7,13 @@ documentation gives: `preprocess(descr_type="WKS", subsample_step=2)`, `fit(K=30
 w_lap=0.1, w_dcomm=1, w_orient=1)`, `zoomout_refine(nit=16, step=5)`, `get_p2p`.
 
 Usage (a venv with pyfmaps, numpy and scipy; the release binary built):
-    python benches/match.py [--pairs N] [--skip-pyfm] [--adf target/release/adf]
+    python benches/match.py [--pairs N] [--skip-pyfm] [--oracle] [--adf target/release/adf]
 It prints a table, the ratios and the machine (CPU model, SIMD level, cores).
+
+`--oracle` adds the bound of the route both methods take: the ground truth's own functional
+map (k = 100, cotangent Laplacian and lumped mass, scipy's eigsh) turned into a point map by
+the same nearest neighbours in the spectral embedding. No map refined at k = 100 and converted
+this way can be expected to score much below it.
 """
 
 from __future__ import annotations
@@ -103,6 +108,59 @@ def run_pyfm(source: Path, target: Path, out: Path) -> float:
     return seconds
 
 
+def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and triangles (polygons fanned) of an OBJ file."""
+    vertices, faces = [], []
+    for line in path.read_text().splitlines():
+        parts = line.split()
+        if not parts:
+            continue
+        if parts[0] == "v":
+            vertices.append([float(x) for x in parts[1:4]])
+        elif parts[0] == "f":
+            corners = [int(c.split("/")[0]) - 1 for c in parts[1:]]
+            faces += [[corners[0], corners[i], corners[i + 1]] for i in range(1, len(corners) - 1)]
+    return np.array(vertices), np.array(faces)
+
+
+def spectral_basis(path: Path, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The lowest k eigenvectors (M-orthonormal) and the lumped mass of a mesh."""
+    import scipy.sparse as sparse
+    from scipy.sparse.linalg import eigsh
+
+    v, f = read_obj(path)
+    n = len(v)
+    rows, cols, weights = [], [], []
+    for c in range(3):
+        i, j, o = f[:, c], f[:, (c + 1) % 3], f[:, (c + 2) % 3]
+        a, b = v[i] - v[o], v[j] - v[o]
+        cot = (a * b).sum(1) / np.linalg.norm(np.cross(a, b), axis=1)
+        rows += [i, j]
+        cols += [j, i]
+        weights += [cot / 2, cot / 2]
+    w = sparse.csr_matrix(
+        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+    )
+    laplacian = sparse.diags(np.asarray(w.sum(1)).ravel()) - w
+    areas = np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1) / 2
+    mass = np.zeros(n)
+    for c in range(3):
+        np.add.at(mass, f[:, c], areas / 3)
+    _, vectors = eigsh(laplacian, k, sparse.diags(mass), sigma=-1e-8)
+    return vectors, mass
+
+
+def oracle_map(source: Path, target: Path, truth: Path | None, out: Path, k: int = 100) -> None:
+    """The ground truth's own functional map at k pairs, turned into a point map."""
+    from scipy.spatial import cKDTree
+
+    phi_s, _ = spectral_basis(source, k)
+    phi_t, mass_t = spectral_basis(target, k)
+    gt = np.arange(len(phi_t)) if truth is None else np.load(truth)
+    c = phi_t.T @ (mass_t[:, None] * phi_s[gt])
+    np.save(out, cKDTree(phi_s @ c.T).query(phi_t)[1].astype(np.int64))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -111,6 +169,7 @@ def main() -> int:
     parser.add_argument("--pairs", type=int, default=0, help="only the first N pairs")
     parser.add_argument("--only", default="", help="only pairs whose name contains this")
     parser.add_argument("--skip-pyfm", action="store_true")
+    parser.add_argument("--oracle", action="store_true", help="add the k = 100 bound")
     args = parser.parse_args()
     chosen = [p for p in pairs() if args.only in p[0]]
     if args.pairs:
@@ -127,6 +186,10 @@ def main() -> int:
                 theirs = Path(tmp) / "pyfm.npy"
                 t_pyfm = run_pyfm(source, target, theirs)
                 row["pyfm"] = (score(args.adf, theirs, source, truth), t_pyfm)
+            if args.oracle:
+                bound = Path(tmp) / "oracle.npy"
+                oracle_map(source, target, truth, bound)
+                row["oracle"] = score(args.adf, bound, source, truth)["mean_error"]
             rows.append(row)
             print(format_row(row), flush=True)
     print_summary(rows)
@@ -142,6 +205,8 @@ def format_row(row: dict) -> str:
     out = f"| {row['pair']} | {cell(*row['adf'])} |"
     if "pyfm" in row:
         out += f" {cell(*row['pyfm'])} | {row['pyfm'][1] / row['adf'][1]:.1f}× |"
+    if "oracle" in row:
+        out += f" {row['oracle']:.4f} |"
     return out
 
 
@@ -162,6 +227,9 @@ def print_summary(rows: list[dict]) -> None:
             f"{np.sum(psec):.1f} s; "
             f"adf {np.sum(psec) / np.sum(seconds):.1f}× faster in all"
         )
+    if "oracle" in rows[0]:
+        bounds = [r["oracle"] for r in rows]
+        line += f"; the k = 100 bound: mean {np.mean(bounds):.4f} (worst {max(bounds):.4f})"
     print(line)
 
 
