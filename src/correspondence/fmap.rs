@@ -379,7 +379,9 @@ mod tests {
         };
         let found = nearest_rows(queries.as_ref(), points.as_ref());
         for (q, &p) in found.iter().enumerate() {
-            let least = (0..np).map(|p| distance(q, p)).fold(f64::INFINITY, f64::min);
+            let least = (0..np)
+                .map(|p| distance(q, p))
+                .fold(f64::INFINITY, f64::min);
             // f32 products: a neighbour within rounding of the nearest counts as it.
             assert!(
                 distance(q, p as usize) <= least + 1e-5,
