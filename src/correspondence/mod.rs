@@ -206,7 +206,8 @@ impl Shape {
 }
 
 impl Shape {
-    /// `count` of the shape's vertices spread evenly over it, sorted (None: all of them).
+    /// `count` of the shape's vertices spread evenly over it, sorted (None: all of them, also
+    /// where the shape was prepared for a smaller sample).
     pub fn sample(&self, count: usize) -> Option<Vec<u32>> {
         if count == 0 || count >= self.basis.n() || count > self.spread.len() {
             return None;
