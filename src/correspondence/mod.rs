@@ -714,16 +714,27 @@ fn farthest_points(mesh: &TriMesh, count: usize) -> Vec<u32> {
         })
         .unwrap();
     let mut nearest: Vec<f64> = p.iter().map(far(p[first])).collect();
-    let mut out = vec![first as u32];
-    while out.len() < count {
-        let next = (0..n)
+    let farthest = |nearest: &[f64]| {
+        (0..n)
             .max_by(|&a, &b| nearest[a].total_cmp(&nearest[b]).then(b.cmp(&a)))
-            .unwrap();
+            .unwrap()
+    };
+    let mut out = vec![first as u32];
+    let mut next = farthest(&nearest);
+    while out.len() < count {
         out.push(next as u32);
+        // One pass both updates the distances and finds the next farthest (the lowest
+        // index among equals, as `farthest`): half the memory traffic of two.
         let d = far(p[next]);
+        let (mut best, mut best_v) = (f64::NEG_INFINITY, 0);
         for (v, x) in p.iter().enumerate() {
-            nearest[v] = nearest[v].min(d(x));
+            let m = nearest[v].min(d(x));
+            nearest[v] = m;
+            if m > best {
+                (best, best_v) = (m, v);
+            }
         }
+        next = best_v;
     }
     out
 }
