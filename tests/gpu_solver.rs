@@ -31,22 +31,6 @@ fn max_rel_eig_diff(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-fn max_orthonormality_error(op: &LaplaceBeltrami, p: &Eigenpairs) -> f64 {
-    let adf::operator::Mass::Lumped(m) = &op.mass else {
-        unreachable!()
-    };
-    let k = p.len();
-    let mut worst = 0f64;
-    for a in 0..k {
-        for b in a..k {
-            let (ca, cb) = (p.vectors.col(a), p.vectors.col(b));
-            let s: f64 = (0..op.n()).map(|i| ca[i] * cb[i] * m[i]).sum();
-            worst = worst.max((s - if a == b { 1.0 } else { 0.0 }).abs());
-        }
-    }
-    worst
-}
-
 /// The acceptance checks of the GPU backend against the CPU direct solver.
 fn check_against_cpu(mesh: &TriMesh, k: usize) -> (Eigenpairs, Eigenpairs) {
     let op = LaplaceBeltrami::new(mesh, MassKind::Lumped).unwrap();
@@ -73,7 +57,7 @@ fn check_against_cpu(mesh: &TriMesh, k: usize) -> (Eigenpairs, Eigenpairs) {
     assert!(gpu.values[0].abs() < 1e-6 * gpu.values[1]);
     let r = gpu.max_residual();
     assert!(r <= 1e-4, "{}: GPU residual {r:e} (f64)", mesh.name);
-    let o = max_orthonormality_error(&op, &gpu);
+    let o = common::orthonormality_defect(&op, &gpu);
     assert!(o <= 1e-4, "{}: ΦᵀMΦ − I = {o:e}", mesh.name);
     // ADF_0.5 from either set of pairs.
     let opts = AdfOptions::default();

@@ -28,28 +28,6 @@ fn single() -> EigenOptions {
     }
 }
 
-/// max |ΦᵀMΦ − I|.
-fn orthonormality_defect(op: &LaplaceBeltrami, pairs: &Eigenpairs) -> f64 {
-    let (n, k) = (pairs.vectors.nrows(), pairs.len());
-    let mut mx = Mat::<f64>::zeros(n, k);
-    for j in 0..k {
-        let x: Vec<f64> = pairs.vectors.col(j).iter().copied().collect();
-        let mut y = vec![0.0; n];
-        op.mass.apply(&x, &mut y);
-        for i in 0..n {
-            mx[(i, j)] = y[i];
-        }
-    }
-    let g = pairs.vectors.transpose() * &mx;
-    let mut worst: f64 = 0.0;
-    for a in 0..k {
-        for b in 0..k {
-            worst = worst.max((g[(a, b)] - if a == b { 1.0 } else { 0.0 }).abs());
-        }
-    }
-    worst
-}
-
 /// The slices' inertia counts chain up and account for every returned pair.
 fn assert_counts_consistent(pairs: &Eigenpairs, k: usize) {
     let slices = &pairs.stats.slices;
@@ -84,7 +62,7 @@ fn assert_sound(op: &LaplaceBeltrami, pairs: &Eigenpairs) {
             "pair {j}: reported {r:e}, fresh {f:e}"
         );
     }
-    let defect = orthonormality_defect(op, pairs);
+    let defect = common::orthonormality_defect(op, pairs);
     assert!(defect <= 1e-10, "ΦᵀMΦ − I = {defect:e}");
 }
 

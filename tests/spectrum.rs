@@ -22,22 +22,6 @@ fn solve(mesh: &TriMesh, mass: MassKind, k: usize) -> (LaplaceBeltrami, Eigenpai
     (op, pairs)
 }
 
-/// ‖ΦᵀMΦ − I‖_max, the M-orthonormality defect.
-fn orthonormality_defect(op: &LaplaceBeltrami, pairs: &Eigenpairs) -> f64 {
-    let (n, k) = (pairs.vectors.nrows(), pairs.len());
-    let mut worst: f64 = 0.0;
-    let mut mx = vec![0.0; n];
-    for a in 0..k {
-        let xa: Vec<f64> = (0..n).map(|i| pairs.vectors[(i, a)]).collect();
-        op.mass.apply(&xa, &mut mx);
-        for b in 0..k {
-            let dot: f64 = (0..n).map(|i| mx[i] * pairs.vectors[(i, b)]).sum();
-            worst = worst.max((dot - if a == b { 1.0 } else { 0.0 }).abs());
-        }
-    }
-    worst
-}
-
 fn assert_pairs_sound(op: &LaplaceBeltrami, pairs: &Eigenpairs) {
     assert!(
         pairs.values.windows(2).all(|w| w[0] <= w[1]),
@@ -52,7 +36,7 @@ fn assert_pairs_sound(op: &LaplaceBeltrami, pairs: &Eigenpairs) {
     let fresh = eigen::relative_residuals(op, &pairs.values, pairs.vectors.as_ref());
     let worst = fresh.iter().cloned().fold(0.0, f64::max);
     assert!(worst <= 1e-8, "max relative residual {worst:e} > 1e-8");
-    let defect = orthonormality_defect(op, pairs);
+    let defect = common::orthonormality_defect(op, pairs);
     assert!(defect < 1e-9, "ΦᵀMΦ differs from I by {defect:e}");
 }
 

@@ -1,6 +1,9 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+use adf::eigen::Eigenpairs;
+use adf::operator::LaplaceBeltrami;
+use faer::Mat;
 use std::path::PathBuf;
 
 /// `../shared` beside the checkout (CI lays it there too).
@@ -67,4 +70,27 @@ pub fn gpu_available() -> bool {
     )
     .unwrap();
     gpu_or_skip(&op, &Default::default()).is_some()
+}
+
+/// max |ΦᵀMΦ − I|, the M-orthonormality defect of a solver's pairs (one product ΦᵀMΦ,
+/// fast enough for the slicing tests' k = 1500).
+pub fn orthonormality_defect(op: &LaplaceBeltrami, pairs: &Eigenpairs) -> f64 {
+    let (n, k) = (pairs.vectors.nrows(), pairs.len());
+    let mut mx = Mat::<f64>::zeros(n, k);
+    for j in 0..k {
+        let x: Vec<f64> = pairs.vectors.col(j).iter().copied().collect();
+        let mut y = vec![0.0; n];
+        op.mass.apply(&x, &mut y);
+        for i in 0..n {
+            mx[(i, j)] = y[i];
+        }
+    }
+    let g = pairs.vectors.transpose() * &mx;
+    let mut worst: f64 = 0.0;
+    for a in 0..k {
+        for b in 0..k {
+            worst = worst.max((g[(a, b)] - if a == b { 1.0 } else { 0.0 }).abs());
+        }
+    }
+    worst
 }
