@@ -11,6 +11,8 @@ use faer::linalg::matmul::matmul;
 use faer::prelude::*;
 use faer::{Accum, Mat, MatRef, Par};
 
+use super::nearest::nearest_rows;
+
 /// One shape's spectral data as the maps use it: area-normalised eigenvalues, eigenvectors
 /// (N × k, M̂-orthonormal with `M̂ = M/A`) and the lumped mass M̂.
 pub struct Basis {
@@ -151,84 +153,6 @@ fn p2p_among(
     }
 }
 
-/// For each row of `queries`, the index of the nearest row of `points` (Euclidean): tiles of
-/// 128 × 1024 products `‖p‖² − 2q·p` that stay in cache, the queries
-/// split over the cores. The products are f32 (twice the f64 rate; ranking neighbours needs
-/// no more: the embeddings' coordinates are O(1) and ties closer than 1e-6 are arbitrary
-/// either way).
-pub fn nearest_rows(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> Vec<u32> {
-    let (nq, np) = (queries.nrows(), points.nrows());
-    let q32 = Mat::<f32>::from_fn(nq, queries.ncols(), |i, j| queries[(i, j)] as f32);
-    let p32 = Mat::<f32>::from_fn(np, points.ncols(), |i, j| points[(i, j)] as f32);
-    let point_norms: Vec<f32> = (0..np)
-        .map(|i| {
-            (0..points.ncols())
-                .map(|j| points[(i, j)].powi(2))
-                .sum::<f64>() as f32
-        })
-        .collect();
-    let mut out = vec![0u32; nq];
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |t| t.get())
-        .min(nq.div_ceil(QUERY_TILE))
-        .max(1);
-    let per = nq.div_ceil(threads);
-    std::thread::scope(|scope| {
-        for (t, chunk) in out.chunks_mut(per.max(1)).enumerate() {
-            let (point_norms, q32, p32) = (&point_norms, &q32, &p32);
-            scope.spawn(move || {
-                let start = t * per;
-                let mut tile = Mat::<f32>::zeros(QUERY_TILE, POINT_TILE);
-                let mut best = [f32::INFINITY; QUERY_TILE];
-                let mut index = [0u32; QUERY_TILE];
-                for q0 in (0..chunk.len()).step_by(QUERY_TILE) {
-                    let rows = QUERY_TILE.min(chunk.len() - q0);
-                    best.fill(f32::INFINITY);
-                    for p0 in (0..np).step_by(POINT_TILE) {
-                        let cols = POINT_TILE.min(np - p0);
-                        let mut t = tile.as_mut().submatrix_mut(0, 0, rows, cols);
-                        matmul(
-                            t.rb_mut(),
-                            Accum::Replace,
-                            q32.as_ref().subrows(start + q0, rows),
-                            p32.as_ref().subrows(p0, cols).transpose(),
-                            1.0f32,
-                            Par::Seq,
-                        );
-                        for c in 0..cols {
-                            let norm = point_norms[p0 + c];
-                            let col = t
-                                .rb()
-                                .col(c)
-                                .try_as_col_major()
-                                .expect("a tile column is contiguous")
-                                .as_slice();
-                            // Branch-free, so it vectorises (the branchy scan was 8% of
-                            // ZoomOut's time on a 5k-vertex pair).
-                            let point = (p0 + c) as u32;
-                            for ((b, i), &x) in
-                                best[..rows].iter_mut().zip(&mut index[..rows]).zip(col)
-                            {
-                                let d = norm - 2.0 * x;
-                                let better = d < *b;
-                                *b = if better { d } else { *b };
-                                *i = if better { point } else { *i };
-                            }
-                        }
-                    }
-                    chunk[q0..q0 + rows].copy_from_slice(&index[..rows]);
-                }
-            });
-        }
-    });
-    out
-}
-
-/// Query rows per nearest-neighbour tile.
-const QUERY_TILE: usize = 128;
-/// Point rows per nearest-neighbour tile (128 × 1024 f32 products: 512 KiB).
-const POINT_TILE: usize = 1024;
-
 /// The functional map (k_t × k_s) of a point-to-point map `p2p` (target vertex → source
 /// vertex) on the target vertices `rows` (None: all, then exactly `Φ_tᵀ M̂_t Φ_s[p2p]`;
 /// a sample: the mass-weighted least-squares fit on it).
@@ -357,37 +281,5 @@ fn zoomout_to(
         }
         k = (k + step.max(1)).min(k_max);
         c = fmap_from_p2p(&p2p, source, target, k, k, rows);
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::random::SplitMix64;
-
-    #[test]
-    fn nearest_rows_finds_the_nearest_point_across_tiles_and_threads() {
-        // Sizes that leave partial tiles of both kinds.
-        let (nq, np, dim) = (300, 2 * POINT_TILE + 77, 7);
-        let mut random = SplitMix64(5);
-        let queries = Mat::from_fn(nq, dim, |_, _| random.next_f64());
-        let points = Mat::from_fn(np, dim, |_, _| random.next_f64());
-        let distance = |q: usize, p: usize| {
-            (0..dim)
-                .map(|d| (queries[(q, d)] - points[(p, d)]).powi(2))
-                .sum::<f64>()
-        };
-        let found = nearest_rows(queries.as_ref(), points.as_ref());
-        for (q, &p) in found.iter().enumerate() {
-            let least = (0..np)
-                .map(|p| distance(q, p))
-                .fold(f64::INFINITY, f64::min);
-            // f32 products: a neighbour within rounding of the nearest counts as it.
-            assert!(
-                distance(q, p as usize) <= least + 1e-5,
-                "query {q}: point {p} at {} against {least}",
-                distance(q, p as usize)
-            );
-        }
     }
 }

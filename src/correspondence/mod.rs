@@ -26,6 +26,7 @@
 pub mod descriptors;
 pub mod fmap;
 pub mod landmarks;
+pub mod nearest;
 pub mod score;
 
 use crate::eigen::{self, Backend, EigenOptions};
