@@ -6,9 +6,9 @@
 //! clusters, and a cluster with centre μ and radius r holds no point nearer to q than
 //! `‖q − μ‖ − r`. [`nearest_rows`] partitions the points into Voronoi cells of a strided
 //! subset of them, groups the queries by their nearest cell and, per group, scans only the
-//! cells that this bound cannot rule out — the nearest first, so the bound tightens early. On
-//! a 5k-vertex lion at 100 pairs about a tenth of the points are scanned; the answer is the
-//! brute-force one. The products are f32 (twice the f64 rate; ranking neighbours needs no more:
+//! cells that this bound cannot rule out — the nearest first, so the bound tightens early. For
+//! 30k target vertices against a 46k-vertex source at 100 pairs, 16% of the products are
+//! computed; the answer is the brute-force one. The products are f32 (twice the f64 rate; ranking neighbours needs no more:
 //! the coordinates are O(1) and ties closer than 1e-6 are arbitrary either way), and every
 //! bound is widened by the products' rounding, so rounding never prunes a nearer point.
 
