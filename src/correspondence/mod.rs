@@ -27,6 +27,7 @@ pub mod descriptors;
 pub mod fmap;
 pub mod landmarks;
 pub mod nearest;
+pub mod sampling;
 pub mod score;
 
 use crate::eigen::{self, Backend, EigenOptions};
@@ -192,7 +193,7 @@ impl Shape {
 
         let tic = Instant::now();
         let landmarks = landmark_set(mesh, &pairs.values, &basis, &adf, area, options)?;
-        let spread = farthest_points(mesh, options.sample.max(COARSE_SAMPLE));
+        let spread = sampling::farthest_points(mesh, options.sample.max(COARSE_SAMPLE));
         let landmark_seconds = tic.elapsed().as_secs_f64();
         Ok(Shape {
             mesh: mesh.clone(),
@@ -221,7 +222,7 @@ impl Shape {
     /// The vertices a sample of `count` of the other shape's maps onto: about
     /// `SOURCE_SAMPLE` times as many (None: all vertices).
     fn candidates(&self, count: usize) -> Option<Vec<u32>> {
-        grid_sample(&self.mesh, self.area, SOURCE_SAMPLE * count)
+        sampling::grid_sample(&self.mesh, self.area, SOURCE_SAMPLE * count)
     }
 }
 
@@ -660,86 +661,6 @@ fn stack_columns(a: &Mat<f64>, b: &Mat<f64>) -> Mat<f64> {
     out
 }
 
-/// About `count` or more of a mesh's vertices spread over it, in O(N) (farthest points would
-/// cost O(N · count), seconds for the candidates of a large mesh): the vertex nearest the
-/// centre of each occupied cell of a grid whose cells are as wide as a patch of area/count,
-/// from the bounding box's corner, so the sample depends neither on the numbering nor on the
-/// placement or scale (only a rotation changes which vertices it holds). None: all vertices,
-/// where fewer than twice `count` are there.
-fn grid_sample(mesh: &TriMesh, area: f64, count: usize) -> Option<Vec<u32>> {
-    let p = &mesh.positions;
-    if count == 0 || p.len() <= 2 * count {
-        return None;
-    }
-    let width = (area / count as f64).sqrt();
-    let low = [0, 1, 2].map(|d| p.iter().map(|x| x[d]).fold(f64::INFINITY, f64::min));
-    let mut nearest: std::collections::HashMap<[i64; 3], (f64, u32)> =
-        std::collections::HashMap::with_capacity(2 * count);
-    for (v, x) in p.iter().enumerate() {
-        let cell = [0, 1, 2].map(|d| ((x[d] - low[d]) / width).floor());
-        let offset = [0, 1, 2].map(|d| (x[d] - low[d]) / width - cell[d] - 0.5);
-        let distance = dot(offset, offset);
-        let key = cell.map(|c| c as i64);
-        let entry = nearest.entry(key).or_insert((f64::INFINITY, v as u32));
-        if distance < entry.0 {
-            *entry = (distance, v as u32);
-        }
-    }
-    let mut out: Vec<u32> = nearest.into_values().map(|(_, v)| v).collect();
-    out.sort_unstable();
-    Some(out)
-}
-
-/// Up to `count` of a mesh's vertices in farthest-point order (in space, from the vertex
-/// farthest from the centroid), so every prefix is spread evenly over the shape and none
-/// depends on the vertex numbering, placement or scale.
-fn farthest_points(mesh: &TriMesh, count: usize) -> Vec<u32> {
-    let p = &mesh.positions;
-    let n = p.len();
-    let count = count.min(n);
-    if count == 0 {
-        return Vec::new();
-    }
-    let centre = [0, 1, 2].map(|d| p.iter().map(|x| x[d]).sum::<f64>() / n as f64);
-    let far = |q: [f64; 3]| {
-        move |x: &[f64; 3]| {
-            let d = sub(*x, q);
-            dot(d, d)
-        }
-    };
-    let first = (0..n)
-        .max_by(|&a, &b| {
-            far(centre)(&p[a])
-                .total_cmp(&far(centre)(&p[b]))
-                .then(b.cmp(&a))
-        })
-        .unwrap();
-    let mut nearest: Vec<f64> = p.iter().map(far(p[first])).collect();
-    let farthest = |nearest: &[f64]| {
-        (0..n)
-            .max_by(|&a, &b| nearest[a].total_cmp(&nearest[b]).then(b.cmp(&a)))
-            .unwrap()
-    };
-    let mut out = vec![first as u32];
-    let mut next = farthest(&nearest);
-    while out.len() < count {
-        out.push(next as u32);
-        // One pass both updates the distances and finds the next farthest (the lowest
-        // index among equals, as `farthest`): half the memory traffic of two.
-        let d = far(p[next]);
-        let (mut best, mut best_v) = (f64::NEG_INFINITY, 0);
-        for (v, x) in p.iter().enumerate() {
-            let m = nearest[v].min(d(x));
-            nearest[v] = m;
-            if m > best {
-                (best, best_v) = (m, v);
-            }
-        }
-        next = best_v;
-    }
-    out
-}
-
 /// For each input vertex, its first vertex in the prepared mesh (None: dropped).
 pub fn input_to_prepared(p: &crate::mesh::Prepared) -> Vec<Option<u32>> {
     let mut out = vec![None; p.input_vertices];
@@ -763,62 +684,4 @@ pub fn map_to_input(
         .iter()
         .map(|v| v.map_or(-1, |v| from.vertex_origin[map[v as usize] as usize] as i64))
         .collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_grid_sample_spreads_over_the_shape_whatever_the_numbering_placement_or_scale() {
-        let mesh = crate::mesh::icosphere(5);
-        let (n, area, count) = (mesh.num_vertices(), mesh.area(), 1000);
-        let sample = grid_sample(&mesh, area, count).expect("10,242 vertices are over 2 × 1000");
-        assert!(
-            (count..=3 * count).contains(&sample.len()),
-            "{} vertices for about {count}",
-            sample.len()
-        );
-        // Every vertex lies within two cell diagonals of a sampled one.
-        let width = (area / count as f64).sqrt();
-        let farthest = mesh
-            .positions
-            .iter()
-            .map(|x| {
-                sample
-                    .iter()
-                    .map(|&s| {
-                        let d = sub(*x, mesh.positions[s as usize]);
-                        dot(d, d).sqrt()
-                    })
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .fold(0.0, f64::max);
-        assert!(
-            farthest <= 2.0 * 3f64.sqrt() * width,
-            "{farthest} from the sample"
-        );
-
-        // Numbered backwards, scaled ×100 and shifted: the same points.
-        let mut moved = mesh.clone();
-        moved.positions = (0..n)
-            .rev()
-            .map(|v| mesh.positions[v].map(|x| 100.0 * x + 7.25))
-            .collect();
-        moved.faces = mesh
-            .faces
-            .iter()
-            .map(|f| f.map(|v| (n - 1) as u32 - v))
-            .collect();
-        let mut again: Vec<u32> = grid_sample(&moved, moved.area(), count)
-            .unwrap()
-            .iter()
-            .map(|&v| (n - 1) as u32 - v)
-            .collect();
-        again.sort_unstable();
-        assert_eq!(again, sample);
-
-        // Fewer than twice the count: every vertex.
-        assert!(grid_sample(&mesh, area, n / 2 + 1).is_none());
-    }
 }
