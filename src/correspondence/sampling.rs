@@ -42,8 +42,9 @@ pub fn grid_sample(mesh: &TriMesh, area: f64, count: usize) -> Option<Vec<u32>> 
 /// than it, inside a ball whose radius shrinks as the sample grows. The vertices are
 /// bucketed in a grid, and a cell whose bounding box is farther from the new point than its
 /// farthest vertex is skipped; a tournament tree over the cells gives the next farthest.
-/// Each step touches a few cells instead of every vertex: 4000 points of a 46k-vertex mesh
-/// take ~0.03 s instead of ~0.3 s. The order is the exhaustive search's, exactly.
+/// Each step touches a few cells instead of every vertex (4000 points of a 46k-vertex mesh:
+/// the match's landmarks-and-sample phase fell from 1.2 to 0.9 s). The order is the
+/// exhaustive search's, exactly.
 pub fn farthest_points(mesh: &TriMesh, count: usize) -> Vec<u32> {
     let p = &mesh.positions;
     let n = p.len();
