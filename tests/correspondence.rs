@@ -277,6 +277,117 @@ fn the_command_line_matches_and_scores() {
     assert_eq!(out.status.code(), Some(4));
 }
 
+/// The cases the issue names besides poses and remeshing, through the command line: a target
+/// with five small holes and a stray part (a tetrahedron beside it) is matched on its
+/// largest part, the dropped vertices −1 in the file's numbering; a source four times finer
+/// (subdivided, its first vertices the original ones) matches as well. Measured: 0.0191 and
+/// 0.0223 against 0.0206 for the plain pair (pose07).
+#[test]
+fn holes_a_stray_part_and_a_finer_source_match_as_well() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = load("meshes/poses/lion/lion_ref.obj");
+    let pose = load("meshes/poses/lion/lion_pose07.obj");
+    let n = pose.num_vertices();
+    let run = |source: &Path, target: &Path, name: &str| -> Vec<i64> {
+        let map = dir.path().join(name);
+        let out = Command::new(adf_bin())
+            .arg("match")
+            .arg(source)
+            .arg(target)
+            .arg("--out")
+            .arg(&map)
+            .arg("--quiet")
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        adf::output::read_npy_indices(&map).unwrap()
+    };
+    let error = |source: &TriMesh, map: &[i64], truth: &[i64]| {
+        score_map(source, map, Some(truth)).unwrap().mean_error
+    };
+    let plain = {
+        let map = run(
+            &shared("meshes/poses/lion/lion_ref.obj"),
+            &shared("meshes/poses/lion/lion_pose07.obj"),
+            "plain.npy",
+        );
+        error(&reference, &map, &(0..n as i64).collect::<Vec<_>>())
+    };
+
+    // Holes: the faces about five vertices removed (those vertices then belong to no face);
+    // the stray part: a small tetrahedron off the lion's bounding box.
+    let holes = [17u32, 1203, 2500, 3777, 4901];
+    let mut positions = pose.positions.clone();
+    let mut faces: Vec<[u32; 3]> = pose
+        .faces
+        .iter()
+        .filter(|f| !f.iter().any(|v| holes.contains(v)))
+        .copied()
+        .collect();
+    let high = [0, 1, 2].map(|d| pose.positions.iter().map(|p| p[d]).fold(f64::MIN, f64::max));
+    for corner in [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+    ] {
+        positions.push([0, 1, 2].map(|d| high[d] + 0.3 + 0.05 * corner[d]));
+    }
+    let t = n as u32;
+    faces.extend([
+        [t, t + 2, t + 1],
+        [t, t + 1, t + 3],
+        [t, t + 3, t + 2],
+        [t + 1, t + 2, t + 3],
+    ]);
+    let flawed = dir.path().join("flawed.obj");
+    adf::output::write_obj(&flawed, &TriMesh::new(positions, faces, "flawed").unwrap()).unwrap();
+    let map = run(
+        &shared("meshes/poses/lion/lion_ref.obj"),
+        &flawed,
+        "flawed.npy",
+    );
+    assert_eq!(map.len(), n + 4);
+    for v in holes.iter().map(|&v| v as usize).chain(n..n + 4) {
+        assert_eq!(
+            map[v], -1,
+            "vertex {v} is in no face of the lion's largest part"
+        );
+    }
+    assert_eq!(map.iter().filter(|&&v| v < 0).count(), holes.len() + 4);
+    let mut truth: Vec<i64> = (0..n as i64).collect();
+    truth.extend([-1; 4]);
+    let with_holes = error(&reference, &map, &truth);
+
+    // A source four times finer: its vertex i < 5000 is the reference's vertex i.
+    let fine = adf::mesh::subdivided(&reference, 1);
+    assert_eq!(fine.positions[..n], reference.positions[..]);
+    let fine_path = dir.path().join("fine.obj");
+    adf::output::write_obj(&fine_path, &fine).unwrap();
+    let map = run(
+        &fine_path,
+        &shared("meshes/poses/lion/lion_pose07.obj"),
+        "fine.npy",
+    );
+    let finer = error(&fine, &map, &(0..n as i64).collect::<Vec<_>>());
+    eprintln!(
+        "mean error: plain {plain:.4}, holes and a stray part {with_holes:.4}, source 4× finer {finer:.4}"
+    );
+    for (what, e) in [
+        ("holes and a stray part", with_holes),
+        ("a 4× finer source", finer),
+    ] {
+        assert!(
+            e < 0.03 && e < plain + 0.005,
+            "{what}: mean error {e} against {plain}"
+        );
+    }
+}
+
 /// `adf geodesic` writes distances in the file's numbering and refuses a vertex that does
 /// not exist.
 #[test]
