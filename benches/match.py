@@ -97,7 +97,9 @@ def run_pyfm(source: Path, target: Path, out: Path) -> float:
     from pyFM.mesh import TriMesh
 
     tic = time.perf_counter()
-    mesh1, mesh2 = TriMesh(str(source)), TriMesh(str(target))
+    # pyFM ≥ 1.3 reads files with TriMesh.load (the constructor's path form is deprecated).
+    read = getattr(TriMesh, "load", TriMesh)
+    mesh1, mesh2 = read(str(source)), read(str(target))
     model = FunctionalMapping(mesh1, mesh2)
     model.preprocess(descr_type="WKS", subsample_step=2, verbose=False)
     model.fit(K=30, w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1, verbose=False)
