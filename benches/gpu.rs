@@ -125,19 +125,18 @@ fn main() {
                     let s = &v["solver"];
                     if let (false, Some(a)) =
                         (adapter_printed, s["iterative"]["adapter"].as_object())
+                        && backend == "gpu"
                     {
-                        if backend == "gpu" {
-                            println!(
-                                "{:>50}",
-                                format!(
-                                    "(gpu adapter: {} / {} / {})",
-                                    a["name"].as_str().unwrap_or("?"),
-                                    a["backend"].as_str().unwrap_or("?"),
-                                    a["driver"].as_str().unwrap_or("?")
-                                )
-                            );
-                            adapter_printed = true;
-                        }
+                        println!(
+                            "{:>50}",
+                            format!(
+                                "(gpu adapter: {} / {} / {})",
+                                a["name"].as_str().unwrap_or("?"),
+                                a["backend"].as_str().unwrap_or("?"),
+                                a["driver"].as_str().unwrap_or("?")
+                            )
+                        );
+                        adapter_printed = true;
                     }
                     let total = v["seconds"]["total"].as_f64().unwrap_or(0.0);
                     if backend == "gpu" {

@@ -569,10 +569,10 @@ fn read_ply<R: BufRead>(mut reader: R, path: &Path, file_len: u64) -> Result<Par
                 match prop {
                     PlyProperty::Scalar(_, s) => {
                         let v = source.scalar(*s, path)?;
-                        if let Some(d) = xyz[pi] {
-                            if is_vertex {
-                                p[d] = v;
-                            }
+                        if let Some(d) = xyz[pi]
+                            && is_vertex
+                        {
+                            p[d] = v;
                         }
                     }
                     PlyProperty::List(_, cs, vs) => {

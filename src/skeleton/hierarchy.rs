@@ -118,10 +118,10 @@ impl Structure {
             // Improvement where a fine maximum is still inside a piece.
             self.joints[j].improvement = false;
             for &m in &maxima {
-                if let Owner::Joint(p) = self.owner[m as usize] {
-                    if p == j || p >= joints_now {
-                        self.joints[p].improvement = true;
-                    }
+                if let Owner::Joint(p) = self.owner[m as usize]
+                    && (p == j || p >= joints_now)
+                {
+                    self.joints[p].improvement = true;
                 }
             }
             // Grafted bones attach to the pieces holding their end points.
@@ -129,10 +129,8 @@ impl Structure {
                 if let Owner::Joint(p) = self.owner[start as usize] {
                     self.bones[id].from = NodeRef::Joint(p);
                 }
-                if to_joint {
-                    if let Owner::Joint(p) = self.owner[end as usize] {
-                        self.bones[id].to = NodeRef::Joint(p);
-                    }
+                if to_joint && let Owner::Joint(p) = self.owner[end as usize] {
+                    self.bones[id].to = NodeRef::Joint(p);
                 }
             }
             // Older bones attach to the piece they touch most.
@@ -148,10 +146,10 @@ impl Structure {
                                 continue;
                             }
                             for &u in &nbrs[offsets[v]..offsets[v + 1]] {
-                                if let Owner::Joint(p) = s.owner[u as usize] {
-                                    if p == j || p >= joints_now {
-                                        *count.entry(p).or_default() += 1;
-                                    }
+                                if let Owner::Joint(p) = s.owner[u as usize]
+                                    && (p == j || p >= joints_now)
+                                {
+                                    *count.entry(p).or_default() += 1;
                                 }
                             }
                         }

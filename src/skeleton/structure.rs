@@ -227,10 +227,10 @@ impl Structure {
             for (v, o) in self.owner.iter().enumerate() {
                 let Owner::Joint(a) = *o else { continue };
                 for &u in &nbrs[offsets[v]..offsets[v + 1]] {
-                    if let Owner::Joint(c) = self.owner[u as usize] {
-                        if a < c {
-                            touching.insert((a, c));
-                        }
+                    if let Owner::Joint(c) = self.owner[u as usize]
+                        && a < c
+                    {
+                        touching.insert((a, c));
                     }
                 }
             }

@@ -178,7 +178,7 @@ impl Team {
                     break;
                 }
                 spins = spins.wrapping_add(1);
-                if spins % 256 == 0 && since.elapsed() > SPIN {
+                if spins.is_multiple_of(256) && since.elapsed() > SPIN {
                     let mut guard = lock(&self.wake.0);
                     self.sleeping.fetch_add(1, Ordering::SeqCst);
                     while self.epoch.load(Ordering::SeqCst) == seen {
