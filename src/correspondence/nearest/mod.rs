@@ -8,9 +8,13 @@
 //! subset of them, groups the queries by their nearest cell and, per group, scans only the
 //! cells that this bound cannot rule out — the nearest first, so the bound tightens early. For
 //! 30k target vertices against a 46k-vertex source at 100 pairs, 16% of the products are
-//! computed; the answer is the brute-force one. The products are f32 (twice the f64 rate; ranking neighbours needs no more:
-//! the coordinates are O(1) and ties closer than 1e-6 are arbitrary either way), and every
-//! bound is widened by the products' rounding, so rounding never prunes a nearer point.
+//! computed; the answer is the brute-force one.
+//!
+//! The products are f32 (twice the f64 rate; ranking neighbours needs no more: the
+//! coordinates are O(1) and ties closer than 1e-6 are arbitrary either way), and every bound
+//! is widened by the products' rounding, so rounding never prunes a nearer point. They run in
+//! fused AVX-512 or AVX2 kernels ([`kernel`]) where the CPU has one, else as tiles of faer
+//! products scanned for their minima.
 
 mod kernel;
 
@@ -26,9 +30,10 @@ const POINT_TILE: usize = 1024;
 /// Points per cluster, on average: small enough to prune well, large enough that a cluster's
 /// products still run at a good share of the machine's rate.
 const POINTS_PER_CLUSTER: usize = 48;
-/// Below this many points or queries the clusters do not pay for themselves (measured: on
-/// 4000 × 5000 and 4000 × 18540 rows at 95 dimensions the two searches take the same time;
-/// on 29834 × 46126 at 100 the clustered one takes 0.7 s against 2.4 s).
+/// Below this many points or queries the clusters do not pay for themselves (measured, fused
+/// kernels: ZoomOut's 14 steps of 4000 × 18540 rows take 1.30 s clustered against 0.95–1.09
+/// s by brute force, of 4000 × 5000 0.29–0.34 s against 0.34–0.36 s; the final 29834 ×
+/// 46126 at 100 pairs 0.7 s clustered against 2.4 s by brute force).
 const CLUSTERED_MIN_POINTS: usize = 24576;
 const CLUSTERED_MIN_QUERIES: usize = 4096;
 /// The cells and the queries' groups are formed in the leading coordinates only (a sixth of
@@ -584,7 +589,7 @@ mod tests {
         let dim = 40;
         let surface = |s: f64, t: f64, d: usize| {
             let f = (d / 2 + 1) as f64;
-            if d % 2 == 0 {
+            if d.is_multiple_of(2) {
                 (f * s).cos() + 0.3 * (f * t).sin()
             } else {
                 (f * s).sin() * t

@@ -1,0 +1,293 @@
+//! The products-and-minimum kernels of the nearest-neighbour search, fused: a block of 16
+//! points against a few queries at a time, the products kept in registers and folded into
+//! each query's running minimum at once, with no tile written and read back. For few
+//! coordinates (ZoomOut's early steps, 30–60) the tile's traffic cost as much as the
+//! products; fused, 4000 × 5000 rows at 40 dimensions take 0.009 s against 0.015 s, and at
+//! 95 dimensions 0.023 s against 0.027 s (near the two cores' f32 peak).
+//!
+//! AVX-512 and AVX2 (with FMA) variants, chosen at run time; other CPUs use the tiled
+//! products ([`super::brute_force_tiles`]).
+
+/// Points per block: one AVX-512 register, two AVX2 ones.
+pub(super) const LANES: usize = 16;
+
+/// Which kernel this CPU runs.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub(super) enum Kernel {
+    Avx512,
+    Avx2,
+    /// No fused kernel: tiled products.
+    Tiles,
+}
+
+/// The fused kernel this CPU supports (detected once).
+pub(super) fn detected() -> Kernel {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::sync::OnceLock;
+        static DETECTED: OnceLock<Kernel> = OnceLock::new();
+        *DETECTED.get_or_init(|| {
+            let fma = std::arch::is_x86_feature_detected!("fma");
+            if fma && std::arch::is_x86_feature_detected!("avx512f") {
+                Kernel::Avx512
+            } else if fma && std::arch::is_x86_feature_detected!("avx2") {
+                Kernel::Avx2
+            } else {
+                Kernel::Tiles
+            }
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    Kernel::Tiles
+}
+
+/// Points in blocks of [`LANES`], coordinate-major within a block (coordinate j of the
+/// block's 16 points contiguous), each segment of rows padded to whole blocks with points
+/// at infinity.
+pub(super) struct Blocks {
+    pub dim: usize,
+    data: Vec<f32>,
+    norms: Vec<f32>,
+    /// The row of each slot (`u32::MAX` for padding).
+    pub ids: Vec<u32>,
+    /// Segment s's blocks are `start[s]..start[s + 1]`.
+    pub start: Vec<usize>,
+}
+
+impl Blocks {
+    /// The rows `segments[s]` of `values` (with their squared `norms`), each segment in
+    /// blocks of its own.
+    pub fn new(
+        values: faer::MatRef<'_, f32>,
+        norms: &[f32],
+        segments: impl Iterator<Item = std::ops::Range<usize>>,
+    ) -> Blocks {
+        let dim = values.ncols();
+        let mut start = vec![0usize];
+        let mut ids = Vec::new();
+        for segment in segments {
+            let blocks = segment.len().div_ceil(LANES);
+            ids.extend(segment.clone().map(|r| r as u32));
+            ids.resize((start.last().unwrap() + blocks) * LANES, u32::MAX);
+            start.push(start.last().unwrap() + blocks);
+        }
+        let count = *start.last().unwrap();
+        let mut data = vec![0f32; count * dim * LANES];
+        let mut block_norms = vec![f32::INFINITY; count * LANES];
+        for (slot, &row) in ids.iter().enumerate() {
+            if row == u32::MAX {
+                continue;
+            }
+            let (b, l) = (slot / LANES, slot % LANES);
+            for j in 0..dim {
+                data[(b * dim + j) * LANES + l] = values[(row as usize, j)];
+            }
+            block_norms[slot] = norms[row as usize];
+        }
+        Blocks {
+            dim,
+            data,
+            norms: block_norms,
+            ids,
+            start,
+        }
+    }
+
+    /// Blocks in all.
+    pub fn count(&self) -> usize {
+        self.norms.len() / LANES
+    }
+}
+
+/// Folds the points of `blocks[range]` into the running nearest point of each of the
+/// `best.len()` queries (rows of `queries`, row-major, `blocks.dim` each): `best` holds
+/// `‖p‖² − 2q·p`, `slot` the point's slot in the blocks. Among equal values the lowest slot
+/// wins, whatever the order the ranges come in.
+pub(super) fn fold_nearest(
+    kernel: Kernel,
+    queries: &[f32],
+    blocks: &Blocks,
+    range: std::ops::Range<usize>,
+    best: &mut [f32],
+    slot: &mut [u32],
+) {
+    assert_eq!(queries.len(), best.len() * blocks.dim);
+    assert_eq!(best.len(), slot.len());
+    assert!(range.end <= blocks.count());
+    match kernel {
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx512 => {
+            assert_eq!(
+                detected(),
+                Kernel::Avx512,
+                "AVX-512 asked for on a CPU without it"
+            );
+            // SAFETY: the CPU has AVX-512F and FMA (checked above); the slices' lengths are
+            // checked above.
+            unsafe { avx512(queries, blocks, range, best, slot) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 => {
+            assert!(
+                matches!(detected(), Kernel::Avx2 | Kernel::Avx512),
+                "AVX2 asked for on a CPU without it"
+            );
+            // SAFETY: the CPU has AVX2 and FMA (AVX-512 CPUs have both); lengths checked.
+            unsafe { avx2(queries, blocks, range, best, slot) }
+        }
+        _ => panic!("no fused kernel on this CPU: use the tiled products"),
+    }
+}
+
+/// Queries `s0..s0 + q` of `queries` as `q` rows, the last repeated where fewer remain.
+fn group<'a>(
+    queries: &'a [f32],
+    dim: usize,
+    s0: usize,
+    q: usize,
+    pad: &'a mut Vec<f32>,
+) -> &'a [f32] {
+    let m = queries.len() / dim;
+    let rows = q.min(m - s0);
+    if rows == q {
+        return &queries[s0 * dim..(s0 + q) * dim];
+    }
+    pad.clear();
+    pad.extend_from_slice(&queries[s0 * dim..(s0 + rows) * dim]);
+    for _ in rows..q {
+        pad.extend_from_slice(&queries[(s0 + rows - 1) * dim..(s0 + rows) * dim]);
+    }
+    pad
+}
+
+/// Folds one query's lanes into its running best (lowest slot among equal values).
+fn fold_lanes(values: &[f32; LANES], slots: &[u32; LANES], best: &mut f32, slot: &mut u32) {
+    for l in 0..LANES {
+        if values[l] < *best || (values[l] == *best && slots[l] < *slot) {
+            *best = values[l];
+            *slot = slots[l];
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,fma")]
+fn avx512(
+    queries: &[f32],
+    blocks: &Blocks,
+    range: std::ops::Range<usize>,
+    best: &mut [f32],
+    slot: &mut [u32],
+) {
+    use std::arch::x86_64::*;
+    // 8 queries: 8 accumulators, a block load shared by 8 FMAs.
+    const Q: usize = 8;
+    let dim = blocks.dim;
+    let mut pad = Vec::new();
+    let lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    for s0 in (0..best.len()).step_by(Q) {
+        let q = group(queries, dim, s0, Q, &mut pad);
+        let mut value = [_mm512_set1_ps(f32::INFINITY); Q];
+        let mut at = [_mm512_set1_epi32(-1); Q];
+        for b in range.clone() {
+            let data = &blocks.data[b * dim * LANES..(b + 1) * dim * LANES];
+            let mut acc = [_mm512_setzero_ps(); Q];
+            for j in 0..dim {
+                // SAFETY: j < dim, so the 16 floats at j·16 lie in the block's slice.
+                let p = unsafe { _mm512_loadu_ps(data.as_ptr().add(j * LANES)) };
+                for s in 0..Q {
+                    acc[s] = _mm512_fmadd_ps(_mm512_set1_ps(q[s * dim + j]), p, acc[s]);
+                }
+            }
+            let norms = &blocks.norms[b * LANES..(b + 1) * LANES];
+            // SAFETY: 16 norms.
+            let norms = unsafe { _mm512_loadu_ps(norms.as_ptr()) };
+            let slots = _mm512_add_epi32(_mm512_set1_epi32((b * LANES) as i32), lane);
+            for s in 0..Q {
+                let d = _mm512_fnmadd_ps(_mm512_set1_ps(2.0), acc[s], norms);
+                let better = _mm512_cmp_ps_mask(d, value[s], _CMP_LT_OQ);
+                value[s] = _mm512_mask_mov_ps(value[s], better, d);
+                at[s] = _mm512_mask_mov_epi32(at[s], better, slots);
+            }
+        }
+        for s in 0..Q.min(best.len() - s0) {
+            let (mut v, mut i) = ([0f32; LANES], [0u32; LANES]);
+            // SAFETY: 16-element arrays.
+            unsafe {
+                _mm512_storeu_ps(v.as_mut_ptr(), value[s]);
+                _mm512_storeu_epi32(i.as_mut_ptr().cast(), at[s]);
+            }
+            fold_lanes(&v, &i, &mut best[s0 + s], &mut slot[s0 + s]);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn avx2(
+    queries: &[f32],
+    blocks: &Blocks,
+    range: std::ops::Range<usize>,
+    best: &mut [f32],
+    slot: &mut [u32],
+) {
+    use std::arch::x86_64::*;
+    // 4 queries × 2 halves: 8 accumulators of the 16 registers, two block loads shared by 8
+    // FMAs.
+    const Q: usize = 4;
+    let dim = blocks.dim;
+    let mut pad = Vec::new();
+    let lanes = [
+        _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        _mm256_setr_epi32(8, 9, 10, 11, 12, 13, 14, 15),
+    ];
+    for s0 in (0..best.len()).step_by(Q) {
+        let q = group(queries, dim, s0, Q, &mut pad);
+        let mut value = [[_mm256_set1_ps(f32::INFINITY); 2]; Q];
+        let mut at = [[_mm256_set1_epi32(-1); 2]; Q];
+        for b in range.clone() {
+            let data = &blocks.data[b * dim * LANES..(b + 1) * dim * LANES];
+            let mut acc = [[_mm256_setzero_ps(); 2]; Q];
+            for j in 0..dim {
+                // SAFETY: j < dim: the 16 floats at j·16 lie in the block's slice.
+                let (p0, p1) = unsafe {
+                    let at = data.as_ptr().add(j * LANES);
+                    (_mm256_loadu_ps(at), _mm256_loadu_ps(at.add(8)))
+                };
+                for s in 0..Q {
+                    let x = _mm256_set1_ps(q[s * dim + j]);
+                    acc[s][0] = _mm256_fmadd_ps(x, p0, acc[s][0]);
+                    acc[s][1] = _mm256_fmadd_ps(x, p1, acc[s][1]);
+                }
+            }
+            let first = _mm256_set1_epi32((b * LANES) as i32);
+            for h in 0..2 {
+                let norms = &blocks.norms[b * LANES + 8 * h..b * LANES + 8 * h + 8];
+                // SAFETY: 8 norms.
+                let norms = unsafe { _mm256_loadu_ps(norms.as_ptr()) };
+                let slots = _mm256_add_epi32(first, lanes[h]);
+                for s in 0..Q {
+                    let d = _mm256_fnmadd_ps(_mm256_set1_ps(2.0), acc[s][h], norms);
+                    let better = _mm256_cmp_ps::<_CMP_LT_OQ>(d, value[s][h]);
+                    value[s][h] = _mm256_blendv_ps(value[s][h], d, better);
+                    at[s][h] = _mm256_castps_si256(_mm256_blendv_ps(
+                        _mm256_castsi256_ps(at[s][h]),
+                        _mm256_castsi256_ps(slots),
+                        better,
+                    ));
+                }
+            }
+        }
+        for s in 0..Q.min(best.len() - s0) {
+            let (mut v, mut i) = ([0f32; LANES], [0u32; LANES]);
+            // SAFETY: two halves of 16-element arrays.
+            unsafe {
+                _mm256_storeu_ps(v.as_mut_ptr(), value[s][0]);
+                _mm256_storeu_ps(v.as_mut_ptr().add(8), value[s][1]);
+                _mm256_storeu_si256(i.as_mut_ptr().cast(), at[s][0]);
+                _mm256_storeu_si256(i.as_mut_ptr().add(8).cast(), at[s][1]);
+            }
+            fold_lanes(&v, &i, &mut best[s0 + s], &mut slot[s0 + s]);
+        }
+    }
+}
