@@ -2,8 +2,9 @@
 //! points against a few queries at a time, the products kept in registers and folded into
 //! each query's running minimum at once, with no tile written and read back. For few
 //! coordinates (ZoomOut's early steps, 30–60) the tile's traffic cost as much as the
-//! products; fused, 4000 × 5000 rows at 40 dimensions take 0.009 s against 0.015 s, and at
-//! 95 dimensions 0.023 s against 0.027 s (near the two cores' f32 peak).
+//! products; fused, 4000 × 5000 random rows at 40 dimensions took 0.009 s against 0.015 s,
+//! and at 95 dimensions 0.023 s against 0.027 s (near the two cores' f32 peak; a throwaway
+//! micro-benchmark on the AVX-512 development VM; whole matches: `benches/match.py`).
 //!
 //! AVX-512 and AVX2 (with FMA) variants, chosen at run time; other CPUs use the tiled
 //! products ([`super::brute_force_tiles`]).
