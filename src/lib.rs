@@ -63,6 +63,7 @@ pub mod progress;
 mod random;
 pub mod reeb;
 pub mod render;
+mod simd;
 pub mod skeleton;
 
 pub use error::{Error, Result};

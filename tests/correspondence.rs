@@ -192,27 +192,32 @@ fn adf_bin() -> &'static str {
 /// `adf match SOURCE TARGET --out MAP.npy` in exactly that form: an int64 map of the
 /// target's length into the source; `adf evaluate` scores it; bad inputs exit 3 or 4 with
 /// the file named.
+/// `adf match SOURCE TARGET --out OUT --quiet`, which must succeed: the map it wrote.
+fn match_files(source: &Path, target: &Path, out: &Path) -> Vec<i64> {
+    let run = Command::new(adf_bin())
+        .arg("match")
+        .arg(source)
+        .arg(target)
+        .arg("--out")
+        .arg(out)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    adf::output::read_npy_indices(out).unwrap()
+}
+
 #[test]
 fn the_command_line_matches_and_scores() {
     let dir = tempfile::tempdir().unwrap();
     let map = dir.path().join("map.npy");
     let source = shared("meshes/poses/lion/lion_ref.obj");
     let target = shared("matching/lion_remeshed/lion_pose03_remeshed.obj");
-    let out = Command::new(adf_bin())
-        .arg("match")
-        .arg(&source)
-        .arg(&target)
-        .arg("--out")
-        .arg(&map)
-        .arg("--quiet")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let m = adf::output::read_npy_indices(&map).unwrap();
+    let m = match_files(&source, &target, &map);
     assert_eq!(m.len(), 7325);
     assert!(m.iter().all(|&v| (0..5000).contains(&v)));
     let out = Command::new(adf_bin())
@@ -289,22 +294,7 @@ fn holes_a_stray_part_and_a_finer_source_match_as_well() {
     let pose = load("meshes/poses/lion/lion_pose07.obj");
     let n = pose.num_vertices();
     let run = |source: &Path, target: &Path, name: &str| -> Vec<i64> {
-        let map = dir.path().join(name);
-        let out = Command::new(adf_bin())
-            .arg("match")
-            .arg(source)
-            .arg(target)
-            .arg("--out")
-            .arg(&map)
-            .arg("--quiet")
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        adf::output::read_npy_indices(&map).unwrap()
+        match_files(source, target, &dir.path().join(name))
     };
     let error = |source: &TriMesh, map: &[i64], truth: &[i64]| {
         score_map(source, map, Some(truth)).unwrap().mean_error

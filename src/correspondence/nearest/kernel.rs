@@ -9,6 +9,8 @@
 //! AVX-512 and AVX2 (with FMA) variants, chosen at run time; other CPUs use the tiled
 //! products ([`super::brute_force_tiles`]).
 
+use crate::simd::Simd;
+
 /// Points per block: one AVX-512 register, two AVX2 ones.
 pub(super) const LANES: usize = 16;
 
@@ -21,25 +23,13 @@ pub(super) enum Kernel {
     Tiles,
 }
 
-/// The fused kernel this CPU supports (detected once).
+/// The fused kernel this CPU supports.
 pub(super) fn detected() -> Kernel {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::sync::OnceLock;
-        static DETECTED: OnceLock<Kernel> = OnceLock::new();
-        *DETECTED.get_or_init(|| {
-            let fma = std::arch::is_x86_feature_detected!("fma");
-            if fma && std::arch::is_x86_feature_detected!("avx512f") {
-                Kernel::Avx512
-            } else if fma && std::arch::is_x86_feature_detected!("avx2") {
-                Kernel::Avx2
-            } else {
-                Kernel::Tiles
-            }
-        })
+    match crate::simd::detected() {
+        Simd::Avx512 => Kernel::Avx512,
+        Simd::Avx2 => Kernel::Avx2,
+        Simd::Baseline => Kernel::Tiles,
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    Kernel::Tiles
 }
 
 /// Points in blocks of [`LANES`], coordinate-major within a block (coordinate j of the

@@ -226,7 +226,7 @@ pub fn machine_info() -> MachineInfo {
         .unwrap_or_else(|| "unknown CPU".into());
     MachineInfo {
         cpu,
-        simd: super::trisolve::simd_name(),
+        simd: crate::simd::name(),
         cores: std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1),

@@ -16,6 +16,7 @@
 //! sweeps its subtree with all 8 columns; only the top is swept by one thread.
 
 use super::machine::{split_columns, split_rows};
+use crate::simd::{Simd, detected as simd};
 use faer::MatMut;
 use faer::prelude::*;
 use faer::sparse::linalg::cholesky::{SymbolicCholesky, SymbolicCholeskyRaw};
@@ -819,43 +820,6 @@ fn lpt(items: &BinaryHeap<(u64, u32)>, bins: usize) -> (u64, Vec<(u32, u32)>) {
 /// Fused multiply-adds where the target has them in hardware (aarch64 does); a baseline
 /// x86-64 build would call libm's software fma instead.
 const HARDWARE_FMA: bool = !cfg!(target_arch = "x86_64");
-
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Simd {
-    Avx512,
-    Avx2,
-    Baseline,
-}
-
-/// The name of [`simd`]'s answer, for the machine descriptions of figures.
-pub(crate) fn simd_name() -> &'static str {
-    match simd() {
-        Simd::Avx512 => "AVX-512",
-        Simd::Avx2 => "AVX2",
-        Simd::Baseline => "baseline",
-    }
-}
-
-/// The widest of the sweeps' compiled variants this CPU runs.
-fn simd() -> Simd {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::sync::OnceLock;
-        static DETECTED: OnceLock<Simd> = OnceLock::new();
-        *DETECTED.get_or_init(|| {
-            let fma = std::arch::is_x86_feature_detected!("fma");
-            if fma && std::arch::is_x86_feature_detected!("avx512f") {
-                Simd::Avx512
-            } else if fma && std::arch::is_x86_feature_detected!("avx2") {
-                Simd::Avx2
-            } else {
-                Simd::Baseline
-            }
-        })
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    Simd::Baseline
-}
 
 /// `c − a·b`, fused where `FUSED`.
 #[inline(always)]
