@@ -2,6 +2,7 @@
 //! farthest points (every prefix spread evenly: the target vertices ZoomOut's intermediate
 //! steps map) and a grid sample (O(N): the source vertices they map onto).
 
+use crate::geodesic::mean_edge_length;
 use crate::mesh::{TriMesh, dot, sub};
 use std::collections::HashMap;
 
@@ -117,19 +118,10 @@ struct Cells {
 impl Cells {
     fn new(mesh: &TriMesh) -> Cells {
         let p = &mesh.positions;
-        let edges: f64 = mesh
-            .faces
-            .iter()
-            .map(|f| {
-                (0..3)
-                    .map(|i| squared(p[f[i] as usize], p[f[(i + 1) % 3] as usize]).sqrt())
-                    .sum::<f64>()
-            })
-            .sum();
         let low = [0, 1, 2].map(|d| p.iter().map(|x| x[d]).fold(f64::INFINITY, f64::min));
         let high = [0, 1, 2].map(|d| p.iter().map(|x| x[d]).fold(f64::NEG_INFINITY, f64::max));
         let extent = (0..3).map(|d| high[d] - low[d]).fold(0.0, f64::max);
-        let mean_edge = edges / (3 * mesh.faces.len()).max(1) as f64;
+        let mean_edge = mean_edge_length(mesh);
         // Two mean edges, but never so fine that the grid's side passes ~2^20 cells.
         let width = (2.0 * mean_edge).max(extent * 1e-6).max(f64::MIN_POSITIVE);
         let mut at: HashMap<[i64; 3], usize> = HashMap::new();
