@@ -6,31 +6,13 @@
 //! and at 95 dimensions 0.023 s against 0.027 s (near the two cores' f32 peak; a throwaway
 //! micro-benchmark on the AVX-512 development VM; whole matches: `benches/match.py`).
 //!
-//! AVX-512 and AVX2 (with FMA) variants, chosen at run time; other CPUs use the tiled
-//! products ([`super::brute_force_tiles`]).
+//! AVX-512 and AVX2 (with FMA) variants, chosen by the CPU's [`Simd`] level at run time;
+//! at [`Simd::Baseline`] the search uses the tiled products ([`super::brute_force_tiles`]).
 
 use crate::simd::Simd;
 
 /// Points per block: one AVX-512 register, two AVX2 ones.
 pub(super) const LANES: usize = 16;
-
-/// Which kernel this CPU runs.
-#[derive(Clone, Copy, PartialEq, Eq, Debug)]
-pub(super) enum Kernel {
-    Avx512,
-    Avx2,
-    /// No fused kernel: tiled products.
-    Tiles,
-}
-
-/// The fused kernel this CPU supports.
-pub(super) fn detected() -> Kernel {
-    match crate::simd::detected() {
-        Simd::Avx512 => Kernel::Avx512,
-        Simd::Avx2 => Kernel::Avx2,
-        Simd::Baseline => Kernel::Tiles,
-    }
-}
 
 /// Points in blocks of [`LANES`], coordinate-major within a block (coordinate j of the
 /// block's 16 points contiguous), each segment of rows padded to whole blocks with points
@@ -95,7 +77,7 @@ impl Blocks {
 /// `‖p‖² − 2q·p`, `slot` the point's slot in the blocks. Among equal values the lowest slot
 /// wins, whatever the order the ranges come in.
 pub(super) fn fold_nearest(
-    kernel: Kernel,
+    kernel: Simd,
     queries: &[f32],
     blocks: &Blocks,
     range: std::ops::Range<usize>,
@@ -107,10 +89,10 @@ pub(super) fn fold_nearest(
     assert!(range.end <= blocks.count());
     match kernel {
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx512 => {
+        Simd::Avx512 => {
             assert_eq!(
-                detected(),
-                Kernel::Avx512,
+                crate::simd::detected(),
+                Simd::Avx512,
                 "AVX-512 asked for on a CPU without it"
             );
             // SAFETY: the CPU has AVX-512F and FMA (checked above); the slices' lengths are
@@ -118,9 +100,9 @@ pub(super) fn fold_nearest(
             unsafe { avx512(queries, blocks, range, best, slot) }
         }
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 => {
+        Simd::Avx2 => {
             assert!(
-                matches!(detected(), Kernel::Avx2 | Kernel::Avx512),
+                matches!(crate::simd::detected(), Simd::Avx2 | Simd::Avx512),
                 "AVX2 asked for on a CPU without it"
             );
             // SAFETY: the CPU has AVX2 and FMA (AVX-512 CPUs have both); lengths checked.

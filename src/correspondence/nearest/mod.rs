@@ -18,9 +18,10 @@
 
 mod kernel;
 
+use crate::simd::Simd;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
-use kernel::{Blocks, Kernel, fold_nearest};
+use kernel::{Blocks, fold_nearest};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Query rows per tile.
@@ -135,11 +136,12 @@ fn products(tile: &mut Mat<f32>, a: MatRef<'_, f32>, b: MatRef<'_, f32>) {
 /// Every query against every point, the queries split over the cores: by the fused kernel
 /// where the CPU has one, else in tiles.
 fn brute_force(q: &Rows, p: &Rows) -> Vec<u32> {
-    brute_force_with(kernel::detected(), q, p)
+    brute_force_with(crate::simd::detected(), q, p)
 }
 
-fn brute_force_with(kernel: Kernel, q: &Rows, p: &Rows) -> Vec<u32> {
-    if kernel == Kernel::Tiles {
+/// [`brute_force`] by the kernel of level `kernel` (at `Baseline`: the tiles).
+fn brute_force_with(kernel: Simd, q: &Rows, p: &Rows) -> Vec<u32> {
+    if kernel == Simd::Baseline {
         return brute_force_tiles(q, p);
     }
     let (nq, dim) = (q.len(), q.values.ncols());
@@ -285,16 +287,16 @@ struct Clusters {
     start: Vec<usize>,
     centres: Rows,
     radii: Vec<f32>,
-    /// The kernel that scans the clusters, and for a fused one the points in its blocks (a
-    /// cluster's in blocks of their own).
-    kernel: Kernel,
+    /// The level of the kernel that scans the clusters (`Baseline`: the tiles), and for a
+    /// fused one the points in its blocks (a cluster's in blocks of their own).
+    kernel: Simd,
     blocks: Option<Blocks>,
 }
 
 impl Clusters {
     /// Voronoi cells of every `stride`-th point (a spread sample whatever the numbering's
     /// order, since cells follow the points, not their indices).
-    fn new(p: &Rows, kernel: Kernel) -> Clusters {
+    fn new(p: &Rows, kernel: Simd) -> Clusters {
         let (np, dim) = (p.len(), p.values.ncols());
         let count = (np / POINTS_PER_CLUSTER).max(1);
         let seeds: Vec<u32> = (0..count).map(|c| (c * np / count) as u32).collect();
@@ -332,7 +334,7 @@ impl Clusters {
             // Rounded up: the bound must not exclude a member.
             radii[c] = (far.sqrt() * (1.0 + 1e-6)) as f32;
         }
-        let blocks = (kernel != Kernel::Tiles).then(|| {
+        let blocks = (kernel != Simd::Baseline).then(|| {
             Blocks::new(
                 points.values.as_ref(),
                 &points.norms,
@@ -357,10 +359,10 @@ impl Clusters {
 
 /// The pruned search (see the module's documentation).
 fn clustered(q: &Rows, p: &Rows) -> Vec<u32> {
-    clustered_with(kernel::detected(), q, p)
+    clustered_with(crate::simd::detected(), q, p)
 }
 
-fn clustered_with(kernel: Kernel, q: &Rows, p: &Rows) -> Vec<u32> {
+fn clustered_with(kernel: Simd, q: &Rows, p: &Rows) -> Vec<u32> {
     let clusters = Clusters::new(p, kernel);
     let home = brute_force(
         &q.leading(GROUPING_DIMS),
@@ -411,7 +413,6 @@ fn clustered_with(kernel: Kernel, q: &Rows, p: &Rows) -> Vec<u32> {
 /// One worker's buffers for searching groups of queries against the clusters.
 struct GroupSearch<'a> {
     clusters: &'a Clusters,
-    kernel: Kernel,
     tile: Mat<f32>,
     centre_tile: Mat<f32>,
     /// Per cluster: the group's smallest lower bound on a member's distance.
@@ -424,7 +425,6 @@ impl<'a> GroupSearch<'a> {
     fn new(clusters: &'a Clusters) -> GroupSearch<'a> {
         GroupSearch {
             clusters,
-            kernel: clusters.kernel,
             tile: Mat::zeros(POINT_TILE, QUERY_TILE),
             centre_tile: Mat::zeros(QUERY_TILE, clusters.len()),
             least_bound: Vec::with_capacity(clusters.len()),
@@ -489,7 +489,7 @@ impl<'a> GroupSearch<'a> {
             }
             if let Some(blocks) = &cl.blocks {
                 let range = blocks.start[c]..blocks.start[c + 1];
-                fold_nearest(self.kernel, &rows, blocks, range, best, index);
+                fold_nearest(cl.kernel, &rows, blocks, range, best, index);
             } else {
                 let (a, b) = (cl.start[c], cl.start[c + 1]);
                 for p0 in (a..b).step_by(POINT_TILE) {
@@ -545,12 +545,13 @@ mod tests {
         }
     }
 
-    /// The kernels this CPU can run: the tiles always, the fused ones it supports.
-    fn kernels() -> Vec<Kernel> {
-        match kernel::detected() {
-            Kernel::Avx512 => vec![Kernel::Tiles, Kernel::Avx2, Kernel::Avx512],
-            Kernel::Avx2 => vec![Kernel::Tiles, Kernel::Avx2],
-            Kernel::Tiles => vec![Kernel::Tiles],
+    /// The kernels this CPU can run: the tiles (`Baseline`) always, the fused ones it
+    /// supports.
+    fn kernels() -> Vec<Simd> {
+        match crate::simd::detected() {
+            Simd::Avx512 => vec![Simd::Baseline, Simd::Avx2, Simd::Avx512],
+            Simd::Avx2 => vec![Simd::Baseline, Simd::Avx2],
+            Simd::Baseline => vec![Simd::Baseline],
         }
     }
 
