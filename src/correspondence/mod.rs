@@ -661,6 +661,25 @@ fn stack_columns(a: &Mat<f64>, b: &Mat<f64>) -> Mat<f64> {
     out
 }
 
+/// Indices 0..n sorted by `key` (a counting sort, stable: ascending within a key) and the
+/// start of each key's run (for the nearest-neighbour clusters and the sampling grid).
+fn bucket(key: &[u32], keys: usize) -> (Vec<u32>, Vec<usize>) {
+    let mut start = vec![0usize; keys + 1];
+    for &k in key {
+        start[k as usize + 1] += 1;
+    }
+    for k in 0..keys {
+        start[k + 1] += start[k];
+    }
+    let mut fill = start.clone();
+    let mut order = vec![0u32; key.len()];
+    for (i, &k) in key.iter().enumerate() {
+        order[fill[k as usize]] = i as u32;
+        fill[k as usize] += 1;
+    }
+    (order, start)
+}
+
 /// For each input vertex, its first vertex in the prepared mesh (None: dropped).
 pub fn input_to_prepared(p: &crate::mesh::Prepared) -> Vec<Option<u32>> {
     let mut out = vec![None; p.input_vertices];

@@ -2,6 +2,7 @@
 //! farthest points (every prefix spread evenly: the target vertices ZoomOut's intermediate
 //! steps map) and a grid sample (O(N): the source vertices they map onto).
 
+use super::bucket;
 use crate::geodesic::mean_edge_length;
 use crate::mesh::{TriMesh, dot, sub};
 use std::collections::HashMap;
@@ -126,33 +127,22 @@ impl Cells {
         let width = (2.0 * mean_edge).max(extent * 1e-6).max(f64::MIN_POSITIVE);
         let mut at: HashMap<[i64; 3], usize> = HashMap::new();
         let mut coords = Vec::new();
-        let cell_of: Vec<usize> = p
+        let cell_of: Vec<u32> = p
             .iter()
             .map(|x| {
                 let key = [0, 1, 2].map(|d| ((x[d] - low[d]) / width).floor() as i64);
                 *at.entry(key).or_insert_with(|| {
                     coords.push(key);
                     coords.len() - 1
-                })
+                }) as u32
             })
             .collect();
-        let cells = coords.len();
-        let mut start = vec![0usize; cells + 1];
-        for &c in &cell_of {
-            start[c + 1] += 1;
-        }
-        for c in 0..cells {
-            start[c + 1] += start[c];
-        }
-        let mut fill = start.clone();
-        let mut order = vec![0u32; p.len()];
-        let mut boxes = vec![[[f64::INFINITY; 3], [f64::NEG_INFINITY; 3]]; cells];
+        let (order, start) = bucket(&cell_of, coords.len());
+        let mut boxes = vec![[[f64::INFINITY; 3], [f64::NEG_INFINITY; 3]]; coords.len()];
         for (v, &c) in cell_of.iter().enumerate() {
-            order[fill[c]] = v as u32;
-            fill[c] += 1;
             for d in 0..3 {
-                boxes[c][0][d] = boxes[c][0][d].min(p[v][d]);
-                boxes[c][1][d] = boxes[c][1][d].max(p[v][d]);
+                boxes[c as usize][0][d] = boxes[c as usize][0][d].min(p[v][d]);
+                boxes[c as usize][1][d] = boxes[c as usize][1][d].max(p[v][d]);
             }
         }
         Cells {

@@ -18,6 +18,7 @@
 
 mod kernel;
 
+use super::bucket;
 use crate::simd::Simd;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
@@ -256,24 +257,6 @@ fn least_distance(products: &[f32], norms: &[f32]) -> f32 {
         .zip(&norms[whole..])
         .map(|(&x, &n)| n - 2.0 * x);
     lanes.into_iter().chain(rest).fold(f32::INFINITY, f32::min)
-}
-
-/// Indices 0..n sorted by `key` (a counting sort) and the start of each key's run.
-fn bucket(key: &[u32], keys: usize) -> (Vec<u32>, Vec<usize>) {
-    let mut start = vec![0usize; keys + 1];
-    for &k in key {
-        start[k as usize + 1] += 1;
-    }
-    for k in 0..keys {
-        start[k + 1] += start[k];
-    }
-    let mut fill = start.clone();
-    let mut order = vec![0u32; key.len()];
-    for (i, &k) in key.iter().enumerate() {
-        order[fill[k as usize]] = i as u32;
-        fill[k as usize] += 1;
-    }
-    (order, start)
 }
 
 /// The points in clusters: sorted so that each cluster's rows are contiguous, with each
