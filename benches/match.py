@@ -19,6 +19,7 @@ this way can be expected to score much below it.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import platform
@@ -31,6 +32,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+# The scipy anchor's numpy discretisation (benches/scipy_anchor.py) is shared, not copied.
+sys.path.insert(0, str(ROOT / "benches"))
 SHARED = ROOT.parent / "shared"
 
 
@@ -110,46 +113,16 @@ def run_pyfm(source: Path, target: Path, out: Path) -> float:
     return seconds
 
 
-def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices and triangles (polygons fanned) of an OBJ file."""
-    vertices, faces = [], []
-    for line in path.read_text().splitlines():
-        parts = line.split()
-        if not parts:
-            continue
-        if parts[0] == "v":
-            vertices.append([float(x) for x in parts[1:4]])
-        elif parts[0] == "f":
-            corners = [int(c.split("/")[0]) - 1 for c in parts[1:]]
-            faces += [[corners[0], corners[i], corners[i + 1]] for i in range(1, len(corners) - 1)]
-    return np.array(vertices), np.array(faces)
-
-
+@functools.lru_cache(maxsize=4)
 def spectral_basis(path: Path, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The lowest k eigenvectors (M-orthonormal) and the lumped mass of a mesh."""
-    import scipy.sparse as sparse
+    """The lowest k eigenvectors (M-orthonormal) and the lumped mass of a mesh, on the
+    scipy anchor's own cotangent Laplacian (cached: every lion pair has the same source)."""
     from scipy.sparse.linalg import eigsh
+    from scipy_anchor import cotan_laplacian, load_obj
 
-    v, f = read_obj(path)
-    n = len(v)
-    rows, cols, weights = [], [], []
-    for c in range(3):
-        i, j, o = f[:, c], f[:, (c + 1) % 3], f[:, (c + 2) % 3]
-        a, b = v[i] - v[o], v[j] - v[o]
-        cot = (a * b).sum(1) / np.linalg.norm(np.cross(a, b), axis=1)
-        rows += [i, j]
-        cols += [j, i]
-        weights += [cot / 2, cot / 2]
-    w = sparse.csr_matrix(
-        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
-    )
-    laplacian = sparse.diags(np.asarray(w.sum(1)).ravel()) - w
-    areas = np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1) / 2
-    mass = np.zeros(n)
-    for c in range(3):
-        np.add.at(mass, f[:, c], areas / 3)
-    _, vectors = eigsh(laplacian, k, sparse.diags(mass), sigma=-1e-8)
-    return vectors, mass
+    laplacian, mass = cotan_laplacian(*load_obj(path))
+    _, vectors = eigsh(laplacian, k, mass, sigma=-1e-8)
+    return vectors, mass.diagonal()
 
 
 def oracle_map(source: Path, target: Path, truth: Path | None, out: Path, k: int = 100) -> None:
