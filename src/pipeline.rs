@@ -665,17 +665,43 @@ pub fn match_options(settings: &Settings) -> Result<crate::correspondence::Match
     })
 }
 
-/// Matches a prepared target to a source side already computed ([`crate::correspondence::Shape`]).
-pub fn match_prepared(
+/// Matches two prepared meshes, both sides computed side by side
+/// ([`crate::correspondence::Shape::many`]).
+pub fn match_pair(
     source_prepared: &mesh::Prepared,
-    source: &crate::correspondence::Shape,
     target_prepared: &mesh::Prepared,
     options: &crate::correspondence::MatchOptions,
     progress: &Progress,
 ) -> Result<MatchResult> {
-    use crate::correspondence::{Shape, map_to_input, match_shapes};
-    let target = Shape::new(&target_prepared.mesh, options, progress)?;
-    let m = match_shapes(source, &target, options, progress)?;
+    let mut shapes = crate::correspondence::Shape::many(
+        &[&source_prepared.mesh, &target_prepared.mesh],
+        options,
+        progress,
+    )
+    .into_iter();
+    let (source, target) = (shapes.next().expect("two")?, shapes.next().expect("two")?);
+    match_prepared(
+        source_prepared,
+        &source,
+        target_prepared,
+        &target,
+        options,
+        progress,
+    )
+}
+
+/// Matches a prepared target to a source, both sides already computed
+/// ([`crate::correspondence::Shape`]).
+pub fn match_prepared(
+    source_prepared: &mesh::Prepared,
+    source: &crate::correspondence::Shape,
+    target_prepared: &mesh::Prepared,
+    target: &crate::correspondence::Shape,
+    options: &crate::correspondence::MatchOptions,
+    progress: &Progress,
+) -> Result<MatchResult> {
+    use crate::correspondence::{map_to_input, match_shapes};
+    let m = match_shapes(source, target, options, progress)?;
     Ok(MatchResult {
         p2p: map_to_input(&m.p2p, source_prepared, target_prepared),
         p2p_reverse: if m.p2p_reverse.is_empty() {

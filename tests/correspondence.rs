@@ -185,6 +185,41 @@ fn degenerate_meshes_are_refused() {
     assert!(e.contains("too few"), "{e}");
 }
 
+/// Shapes prepared side by side come back in the meshes' order, each the same as
+/// `Shape::new` with its share of the threads, and a mesh that cannot be matched gives its
+/// error in its own place without spoiling the others.
+#[test]
+fn shapes_prepared_side_by_side_equal_shapes_prepared_alone() {
+    let hidden = Progress::hidden();
+    let mut options = MatchOptions::default();
+    options.eigen.threads = 2;
+    let (a, b) = (
+        load("meshes/poses/lion/lion_ref.obj"),
+        load("meshes/poses/lion/lion_pose05.obj"),
+    );
+    let small = adf::mesh::icosphere(1);
+    let shapes = Shape::many(&[&a, &small, &b], &options, &hidden);
+    assert_eq!(shapes.len(), 3);
+    let alone = |m: &TriMesh| {
+        let mut one = options.clone();
+        one.eigen.threads = 1;
+        Shape::new(m, &one, &hidden).unwrap()
+    };
+    // a and the small sphere were a pair (one thread each); b was alone (both threads).
+    let e = shapes[1].as_ref().err().unwrap().to_string();
+    assert!(e.contains("too few"), "{e}");
+    for (side_by_side, expected) in [
+        (&shapes[0], alone(&a)),
+        (&shapes[2], Shape::new(&b, &options, &hidden).unwrap()),
+    ] {
+        let got = side_by_side.as_ref().unwrap();
+        assert_eq!(got.basis.values, expected.basis.values);
+        assert_eq!(got.landmarks.vertices, expected.landmarks.vertices);
+        assert_eq!(got.spread, expected.spread);
+        assert!(got.descriptors == expected.descriptors);
+    }
+}
+
 fn adf_bin() -> &'static str {
     env!("CARGO_BIN_EXE_adf")
 }

@@ -698,8 +698,7 @@ fn match_meshes<'py>(
         };
         let pa = pipeline::prepare(&a, &s)?;
         let pb = pipeline::prepare(&b, &s)?;
-        let source = adf::correspondence::Shape::new(&pa.mesh, &options, progress)?;
-        pipeline::match_prepared(&pa, &source, &pb, &options, progress)
+        pipeline::match_pair(&pa, &pb, &options, progress)
     })?;
     let (rows, cols) = (r.fmap.nrows(), r.fmap.ncols());
     let fmap = Array2::from_shape_fn((rows, cols), |(i, j)| r.fmap[(i, j)]);

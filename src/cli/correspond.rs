@@ -91,98 +91,47 @@ pub fn run_match(
     };
     let progress = Progress::terminal(common.quiet);
     let source_prepared = prepare(source_path, &settings, common.quiet)?;
-    let source = Shape::new(&source_prepared.mesh, &options, &progress)
-        .map_err(|e| in_file(e, source_path))?;
+    let mut source: Option<Shape> = None;
     let mut summaries = Vec::new();
-    for target_path in targets {
-        let target_prepared = prepare(target_path, &settings, common.quiet)?;
-        let tic_target = Instant::now();
-        let m = pipeline::match_prepared(
-            &source_prepared,
-            &source,
-            &target_prepared,
-            &options,
-            &progress,
-        )
-        .map_err(|e| in_file(e, target_path))?;
-        let target_seconds = tic_target.elapsed().as_secs_f64();
-        let (p2p, reverse) = (&m.p2p, &m.p2p_reverse);
-        let (map_path, reverse_path, fmap_path) = match outputs.out_dir {
-            Some(dir) => {
-                let stem = target_path
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().into_owned())
-                    .unwrap_or_else(|| "target".into());
-                (
-                    Some(dir.join(format!("{stem}.npy"))),
-                    Some(dir.join(format!("{stem}.reverse.npy"))),
-                    Some(dir.join(format!("{stem}.fmap.npy"))),
-                )
-            }
-            None => (
-                outputs.out.map(Path::to_path_buf),
-                outputs.reverse_out.map(Path::to_path_buf),
-                outputs.fmap.map(Path::to_path_buf),
-            ),
-        };
-        if let Some(p) = &map_path {
-            output::write_npy_i64(p, p2p)?;
+    // The source's side is computed beside the first target's, later targets' two at a time
+    // ([`Shape::many`]).
+    let mut rest = targets;
+    while !rest.is_empty() {
+        let (group, tail) = rest.split_at(if source.is_none() {
+            1
+        } else {
+            rest.len().min(2)
+        });
+        rest = tail;
+        let prepared = group
+            .iter()
+            .map(|path| prepare(path, &settings, common.quiet))
+            .collect::<Result<Vec<_>>>()?;
+        let mut meshes: Vec<&adf::mesh::TriMesh> = Vec::new();
+        if source.is_none() {
+            meshes.push(&source_prepared.mesh);
         }
-        if let Some(p) = &reverse_path
-            && !reverse.is_empty()
-        {
-            output::write_npy_i64(p, reverse)?;
+        meshes.extend(prepared.iter().map(|p| &p.mesh));
+        let mut shapes = Shape::many(&meshes, &options, &progress).into_iter();
+        if source.is_none() {
+            let first = shapes.next().expect("one shape per mesh");
+            source = Some(first.map_err(|e| in_file(e, source_path))?);
         }
-        if let Some(png) = outputs.png {
-            let renderer = render::Renderer::new(render::RendererKind::Auto, None)?;
-            // Two landscape halves, so each shape lies along its picture's width.
-            let options = render::RenderOptions {
-                width: 1600,
-                height: 600,
-                ..Default::default()
-            };
-            let image = render::correspondence_picture(
-                &renderer,
-                &source_prepared.mesh,
-                &target_prepared.mesh,
-                &m.prepared_p2p,
+        let source = source.as_ref().expect("computed above");
+        for ((target_path, target_prepared), target) in group.iter().zip(&prepared).zip(shapes) {
+            let target = target.map_err(|e| in_file(e, target_path))?;
+            summaries.push(write_match(
+                (source_path, &source_prepared, source),
+                (target_path, target_prepared, &target),
+                outputs,
                 &options,
-            )?;
-            render::write_png(png, &image)?;
+                &progress,
+                common,
+            )?);
         }
-        if let Some(p) = &fmap_path {
-            let (r, c) = (m.fmap.nrows(), m.fmap.ncols());
-            output::write_npy(p, &[r, c], |i| m.fmap[(i / c, i % c)])?;
-        }
-        if !common.quiet && !common.json {
-            let lm = m.details.landmarks.as_ref();
-            eprintln!(
-                "adf: {} → {}: {} landmarks matched{}; k {} → {}",
-                target_path.display(),
-                source_path.display(),
-                lm.map_or(0, |l| l.pairs.len()),
-                lm.map_or(String::new(), |l| format!(
-                    ", left/right {} (confidence {:.2})",
-                    if l.symmetric {
-                        "decided by handedness"
-                    } else {
-                        "unambiguous"
-                    },
-                    l.confidence
-                )),
-                m.details.k[0],
-                m.details.k[1]
-            );
-        }
-        summaries.push(json!({
-            "target": target_path.display().to_string(),
-            "map": map_path.map(|p| p.display().to_string()),
-            "vertices": {"source": source_prepared.input_vertices, "target": target_prepared.input_vertices},
-            "details": m.details,
-            "seconds": target_seconds,
-        }));
     }
     if common.json {
+        let source = source.as_ref().expect("at least one target");
         let summary = json!({
             "source": source_path.display().to_string(),
             "source_seconds": {"eigen": source.seconds[0], "descriptors": source.seconds[1], "landmarks": source.seconds[2]},
@@ -192,6 +141,104 @@ pub fn run_match(
         print_json_with_peak_memory(&summary);
     }
     Ok(())
+}
+
+/// Matches one target to the source, writes its outputs and returns its JSON summary (its
+/// `seconds`: its own side's and the match's).
+fn write_match(
+    (source_path, source_prepared, source): (&Path, &adf::mesh::Prepared, &Shape),
+    (target_path, target_prepared, target): (&Path, &adf::mesh::Prepared, &Shape),
+    outputs: &MatchOutputs,
+    options: &MatchOptions,
+    progress: &Progress,
+    common: &Common,
+) -> Result<serde_json::Value> {
+    let tic_target = Instant::now();
+    let m = pipeline::match_prepared(
+        source_prepared,
+        source,
+        target_prepared,
+        target,
+        options,
+        progress,
+    )
+    .map_err(|e| in_file(e, target_path))?;
+    let target_seconds = tic_target.elapsed().as_secs_f64() + target.seconds.iter().sum::<f64>();
+    let (p2p, reverse) = (&m.p2p, &m.p2p_reverse);
+    let (map_path, reverse_path, fmap_path) = match outputs.out_dir {
+        Some(dir) => {
+            let stem = target_path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "target".into());
+            (
+                Some(dir.join(format!("{stem}.npy"))),
+                Some(dir.join(format!("{stem}.reverse.npy"))),
+                Some(dir.join(format!("{stem}.fmap.npy"))),
+            )
+        }
+        None => (
+            outputs.out.map(Path::to_path_buf),
+            outputs.reverse_out.map(Path::to_path_buf),
+            outputs.fmap.map(Path::to_path_buf),
+        ),
+    };
+    if let Some(p) = &map_path {
+        output::write_npy_i64(p, p2p)?;
+    }
+    if let Some(p) = &reverse_path
+        && !reverse.is_empty()
+    {
+        output::write_npy_i64(p, reverse)?;
+    }
+    if let Some(png) = outputs.png {
+        let renderer = render::Renderer::new(render::RendererKind::Auto, None)?;
+        // Two landscape halves, so each shape lies along its picture's width.
+        let options = render::RenderOptions {
+            width: 1600,
+            height: 600,
+            ..Default::default()
+        };
+        let image = render::correspondence_picture(
+            &renderer,
+            &source_prepared.mesh,
+            &target_prepared.mesh,
+            &m.prepared_p2p,
+            &options,
+        )?;
+        render::write_png(png, &image)?;
+    }
+    if let Some(p) = &fmap_path {
+        let (r, c) = (m.fmap.nrows(), m.fmap.ncols());
+        output::write_npy(p, &[r, c], |i| m.fmap[(i / c, i % c)])?;
+    }
+    if !common.quiet && !common.json {
+        let lm = m.details.landmarks.as_ref();
+        eprintln!(
+            "adf: {} → {}: {} landmarks matched{}; k {} → {}",
+            target_path.display(),
+            source_path.display(),
+            lm.map_or(0, |l| l.pairs.len()),
+            lm.map_or(String::new(), |l| format!(
+                ", left/right {} (confidence {:.2})",
+                if l.symmetric {
+                    "decided by handedness"
+                } else {
+                    "unambiguous"
+                },
+                l.confidence
+            )),
+            m.details.k[0],
+            m.details.k[1]
+        );
+    }
+    Ok(json!({
+        "target": target_path.display().to_string(),
+        "map": map_path.map(|p| p.display().to_string()),
+        "vertices": {"source": source_prepared.input_vertices, "target": target_prepared.input_vertices},
+        "details": m.details,
+        "seconds": target_seconds,
+    }))
 }
 
 fn in_file(e: Error, path: &Path) -> Error {

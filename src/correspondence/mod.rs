@@ -208,6 +208,50 @@ impl Shape {
 }
 
 impl Shape {
+    /// [`Shape::new`] of every mesh, in their order, two at a time side by side with the
+    /// solver's threads split between them (one at a time where it has one thread; a last
+    /// one left over alone, with them all).
+    ///
+    /// Why: a shape's eigenpairs gain little from a second core (46k vertices: 3.3 s on two,
+    /// 3.75 s on one) and its descriptors and landmarks use one, so a match of two shapes
+    /// prepared one after the other kept 1.2 of 2 cores busy. The second shape of a pair
+    /// reports no progress (one bar), but stops on the same cancellation.
+    pub fn many(
+        meshes: &[&TriMesh],
+        options: &MatchOptions,
+        progress: &Progress,
+    ) -> Vec<Result<Shape>> {
+        let threads = match options.eigen.threads {
+            0 => crate::eigen::available_cores(),
+            t => t,
+        };
+        if threads < 2 || meshes.len() < 2 {
+            return meshes
+                .iter()
+                .map(|m| Shape::new(m, options, progress))
+                .collect();
+        }
+        let halves = [threads / 2, threads - threads / 2].map(|t| {
+            let mut o = options.clone();
+            o.eigen.threads = t;
+            o
+        });
+        let silent = progress.silent();
+        let mut out = Vec::with_capacity(meshes.len());
+        for pair in meshes.chunks(2) {
+            let [first, second] = pair else {
+                out.push(Shape::new(pair[0], options, progress));
+                continue;
+            };
+            std::thread::scope(|scope| {
+                let second = scope.spawn(|| Shape::new(second, &halves[1], &silent));
+                out.push(Shape::new(first, &halves[0], progress));
+                out.push(second.join().expect("a shape's thread panicked"));
+            });
+        }
+        out
+    }
+
     /// `count` of the shape's vertices spread evenly over it, sorted (None: all of them, also
     /// where the shape was prepared for a smaller sample).
     pub fn sample(&self, count: usize) -> Option<Vec<u32>> {
