@@ -294,7 +294,15 @@ enum Shape {
 const INTERRUPTED: i32 = 130;
 
 fn main() {
-    adf::eigen::limit_heap_retention();
+    let cli = Cli::parse();
+    // A match's eigensolves are small (k = 101) while its steps free and allocate many
+    // buffers of 1–40 MB: with every one mapped and unmapped the 46k -> 30k pair spent 1.4 s
+    // in the kernel (page faults, unmaps) against 0.7 s, 6.8–7.5 s in all against 5.8–5.9 s,
+    // for 0.1 GB more peak memory. Every other command keeps freed solver memory out of the
+    // heap (before any thread starts).
+    if !matches!(cli.command, Command::Match { .. }) {
+        adf::eigen::limit_heap_retention();
+    }
     // Stop at once on Ctrl-C / SIGTERM (solves are not cancellable mid-iteration): remove
     // the temporary files of outputs being written, so nothing half-written remains and
     // every earlier output is as it was.
@@ -310,7 +318,6 @@ fn main() {
         );
         std::process::exit(INTERRUPTED);
     });
-    let cli = Cli::parse();
     if let Err(e) = run(cli) {
         eprintln!("adf: error: {e}");
         std::process::exit(e.exit_code());
