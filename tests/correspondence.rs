@@ -186,8 +186,9 @@ fn degenerate_meshes_are_refused() {
 }
 
 /// Shapes prepared side by side come back in the meshes' order, each the same as
-/// `Shape::new` with its share of the threads, and a mesh that cannot be matched gives its
-/// error in its own place without spoiling the others.
+/// `Shape::new` with its share of the threads (half each for near-equal sizes, all of them
+/// for the larger of two far apart), and a mesh that cannot be matched gives its error in
+/// its own place without spoiling the others.
 #[test]
 fn shapes_prepared_side_by_side_equal_shapes_prepared_alone() {
     let hidden = Progress::hidden();
@@ -198,19 +199,19 @@ fn shapes_prepared_side_by_side_equal_shapes_prepared_alone() {
         load("meshes/poses/lion/lion_pose05.obj"),
     );
     let small = adf::mesh::icosphere(1);
-    let shapes = Shape::many(&[&a, &small, &b], &options, &hidden);
-    assert_eq!(shapes.len(), 3);
-    let alone = |m: &TriMesh| {
-        let mut one = options.clone();
-        one.eigen.threads = 1;
-        Shape::new(m, &one, &hidden).unwrap()
+    let shapes = Shape::many(&[&a, &b, &small, &a], &options, &hidden);
+    assert_eq!(shapes.len(), 4);
+    let with_threads = |m: &TriMesh, threads: usize| {
+        let mut o = options.clone();
+        o.eigen.threads = threads;
+        Shape::new(m, &o, &hidden).unwrap()
     };
-    // a and the small sphere were a pair (one thread each); b was alone (both threads).
-    let e = shapes[1].as_ref().err().unwrap().to_string();
+    let e = shapes[2].as_ref().err().unwrap().to_string();
     assert!(e.contains("too few"), "{e}");
     for (side_by_side, expected) in [
-        (&shapes[0], alone(&a)),
-        (&shapes[2], Shape::new(&b, &options, &hidden).unwrap()),
+        (&shapes[0], with_threads(&a, 1)),
+        (&shapes[1], with_threads(&b, 1)),
+        (&shapes[3], with_threads(&a, 2)),
     ] {
         let got = side_by_side.as_ref().unwrap();
         assert_eq!(got.basis.values, expected.basis.values);

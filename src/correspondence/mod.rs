@@ -210,7 +210,8 @@ impl Shape {
 impl Shape {
     /// [`Shape::new`] of every mesh, in their order, two at a time side by side with the
     /// solver's threads split between them (one at a time where it has one thread; a last
-    /// one left over alone, with them all).
+    /// one left over alone, with them all; the larger of two far apart in size with them
+    /// all too).
     ///
     /// Why: a shape's eigenpairs gain little from a second core (46k vertices: 3.3 s on two,
     /// 3.75 s on one) and its descriptors and landmarks use one, so a match of two shapes
@@ -243,9 +244,18 @@ impl Shape {
                 out.push(Shape::new(pair[0], options, progress));
                 continue;
             };
+            // Sizes far apart: the larger keeps every thread and the smaller, done early,
+            // takes half of them beside it (the armadillo's 58k -> 14.6k: 5.6-5.8 s against
+            // 7.1-7.4 s split evenly; near-equal sizes gain nothing from it).
+            let (a, b) = (first.num_vertices(), second.num_vertices());
+            let [own_first, own_second] = match () {
+                _ if a > 2 * b => [options, &halves[1]],
+                _ if b > 2 * a => [&halves[0], options],
+                _ => [&halves[0], &halves[1]],
+            };
             std::thread::scope(|scope| {
-                let second = scope.spawn(|| Shape::new(second, &halves[1], &silent));
-                out.push(Shape::new(first, &halves[0], progress));
+                let second = scope.spawn(|| Shape::new(second, own_second, &silent));
+                out.push(Shape::new(first, own_first, progress));
                 out.push(second.join().expect("a shape's thread panicked"));
             });
         }
