@@ -225,9 +225,6 @@ fn adf_bin() -> &'static str {
     env!("CARGO_BIN_EXE_adf")
 }
 
-/// `adf match SOURCE TARGET --out MAP.npy` in exactly that form: an int64 map of the
-/// target's length into the source; `adf evaluate` scores it; bad inputs exit 3 or 4 with
-/// the file named.
 /// `adf match SOURCE TARGET --out OUT --quiet`, which must succeed: the map it wrote.
 fn match_files(source: &Path, target: &Path, out: &Path) -> Vec<i64> {
     let run = Command::new(adf_bin())
@@ -247,6 +244,9 @@ fn match_files(source: &Path, target: &Path, out: &Path) -> Vec<i64> {
     adf::output::read_npy_indices(out).unwrap()
 }
 
+/// `adf match SOURCE TARGET --out MAP.npy` in exactly that form: an int64 map of the
+/// target's length into the source; `adf evaluate` scores it; bad inputs exit 3 or 4 with
+/// the file named.
 #[test]
 fn the_command_line_matches_and_scores() {
     let dir = tempfile::tempdir().unwrap();
@@ -316,6 +316,55 @@ fn the_command_line_matches_and_scores() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(4));
+}
+
+/// One source against several targets (`--out-dir`): the source's side computed once, each
+/// target's map, reverse map and functional map written under its own name, and each map the
+/// one that target gets matched alone (the first target is prepared beside the source, the
+/// next two beside each other, all of one size, so each shape's solve has the same threads).
+#[test]
+fn one_source_against_several_targets_gives_each_its_own_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let source = shared("meshes/poses/lion/lion_ref.obj");
+    let targets: Vec<PathBuf> = [1, 2, 3]
+        .iter()
+        .map(|i| shared(&format!("meshes/poses/lion/lion_pose0{i}.obj")))
+        .collect();
+    let out_dir = dir.path().join("maps");
+    let run = Command::new(adf_bin())
+        .arg("match")
+        .arg(&source)
+        .args(&targets)
+        .arg("--out-dir")
+        .arg(&out_dir)
+        .args(["--json", "--quiet"])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let matches = summary["matches"].as_array().unwrap();
+    assert_eq!(matches.len(), 3);
+    for (i, (target, reported)) in targets.iter().zip(matches).enumerate() {
+        assert_eq!(reported["target"], target.display().to_string(), "{i}");
+        let stem = target.file_stem().unwrap().to_str().unwrap();
+        let map = adf::output::read_npy_indices(&out_dir.join(format!("{stem}.npy"))).unwrap();
+        let reverse =
+            adf::output::read_npy_indices(&out_dir.join(format!("{stem}.reverse.npy"))).unwrap();
+        assert!(out_dir.join(format!("{stem}.fmap.npy")).exists());
+        assert_eq!((map.len(), reverse.len()), (5000, 5000));
+        let alone = match_files(&source, target, &dir.path().join("alone.npy"));
+        assert!(
+            map == alone,
+            "{stem}: the map differs from the one matched alone"
+        );
+        // Poses of one triangulation: the identity is the truth.
+        let score = score_map(&load("meshes/poses/lion/lion_ref.obj"), &map, None).unwrap();
+        assert!(score.mean_error < 0.03, "{stem}: {}", score.mean_error);
+    }
 }
 
 /// The cases the issue names besides poses and remeshing, through the command line: a target
