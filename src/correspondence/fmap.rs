@@ -11,7 +11,7 @@ use faer::linalg::matmul::matmul;
 use faer::prelude::*;
 use faer::{Accum, Mat, MatRef, Par};
 
-use super::nearest::nearest_rows;
+use super::nearest::nearest_rows_seeded;
 
 /// One shape's spectral data as the maps use it: area-normalised eigenvalues, eigenvectors
 /// (N × k, M̂-orthonormal with `M̂ = M/A`) and the lumped mass M̂.
@@ -117,7 +117,7 @@ pub fn p2p_from_fmap(
     target: &Basis,
     rows: Option<&[u32]>,
 ) -> Vec<u32> {
-    p2p_among(c, source, target, rows, None)
+    p2p_among(c, source, target, rows, None, None)
 }
 
 /// [`p2p_from_fmap`] onto the source vertices `candidates` only (None: all).
@@ -127,6 +127,7 @@ fn p2p_among(
     target: &Basis,
     rows: Option<&[u32]>,
     candidates: Option<&[u32]>,
+    previous: Option<&[u32]>,
 ) -> Vec<u32> {
     let (kt, ks) = (c.nrows(), c.ncols());
     let phi = match candidates {
@@ -146,7 +147,23 @@ fn p2p_among(
         Some(r) => Mat::from_fn(r.len(), kt, |i, j| target.vectors[(r[i] as usize, j)]),
         None => target.vectors.as_ref().subcols(0, kt).to_owned(),
     };
-    let nearest = nearest_rows(queries.as_ref(), embedded.as_ref());
+    // The previous map's matches as guesses (a source vertex outside the candidates: the
+    // first candidate, a weak but valid guess).
+    let seeds = previous.map(|prev| {
+        let mut slot = vec![0u32; source.n()];
+        match candidates {
+            Some(s) => s
+                .iter()
+                .enumerate()
+                .for_each(|(i, &v)| slot[v as usize] = i as u32),
+            None => slot.iter_mut().enumerate().for_each(|(i, x)| *x = i as u32),
+        }
+        let row = |i: usize| rows.map_or(i, |r| r[i] as usize);
+        (0..queries.nrows())
+            .map(|i| slot[prev[row(i)] as usize])
+            .collect::<Vec<u32>>()
+    });
+    let nearest = nearest_rows_seeded(queries.as_ref(), embedded.as_ref(), seeds.as_deref());
     match candidates {
         Some(s) => nearest.iter().map(|&i| s[i as usize]).collect(),
         None => nearest,
@@ -214,6 +231,9 @@ pub struct Samples<'a> {
     pub target: Option<&'a [u32]>,
     /// Source vertices mapped to.
     pub source: Option<&'a [u32]>,
+    /// For every target vertex, a sampled one near it, whose match seeds the last step's
+    /// search (None: the vertex's own match from the steps before, if any).
+    pub target_home: Option<&'a [u32]>,
 }
 
 /// ZoomOut from a k0 × k0 functional map up to `k_max`, `step` pairs at a time; the
@@ -257,6 +277,7 @@ fn zoomout_to(
     let mut k = c.nrows();
     let all = target.n();
     let mut p2p = vec![0u32; all];
+    let mut mapped_before = false;
     loop {
         let last = k >= k_max;
         if last && !final_map {
@@ -267,7 +288,16 @@ fn zoomout_to(
         } else {
             (samples.target, samples.source)
         };
-        let mapped = p2p_among(c.as_ref(), source, target, rows, candidates);
+        let guesses: Vec<u32>;
+        let previous = match samples.target_home {
+            Some(home) if last && mapped_before => {
+                guesses = home.iter().map(|&h| p2p[h as usize]).collect();
+                Some(guesses.as_slice())
+            }
+            _ => mapped_before.then_some(p2p.as_slice()),
+        };
+        let mapped = p2p_among(c.as_ref(), source, target, rows, candidates, previous);
+        mapped_before = true;
         match rows {
             Some(r) => {
                 for (&row, &m) in r.iter().zip(&mapped) {

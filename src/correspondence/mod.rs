@@ -585,6 +585,7 @@ pub fn match_shapes(
     let coarse_samples = fmap::Samples {
         target: coarse_target.as_deref(),
         source: coarse_source.as_deref(),
+        target_home: None,
     };
     let coarse_k = (2 * k).min(options.k_max);
     let mut tried = Vec::new();
@@ -625,6 +626,9 @@ pub fn match_shapes(
     let tic = Instant::now();
     let target_sample = target.sample(options.sample);
     let source_sample = source.candidates(options.sample);
+    let target_home = target_sample
+        .as_deref()
+        .map(|s| sampling::nearest_in_sample(&target.mesh, s));
     let (c, p2p) = fmap::zoomout(
         c0.as_ref(),
         &source.basis,
@@ -634,6 +638,7 @@ pub fn match_shapes(
         fmap::Samples {
             target: target_sample.as_deref(),
             source: source_sample.as_deref(),
+            target_home: target_home.as_deref(),
         },
     );
     // The reverse map from the same functional map: source coefficients = Cᵀ · target's.

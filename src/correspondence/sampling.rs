@@ -36,6 +36,33 @@ pub fn grid_sample(mesh: &TriMesh, area: f64, count: usize) -> Option<Vec<u32>> 
     Some(out)
 }
 
+/// For every vertex, a vertex of `sample` a few edges from it (breadth first from the whole
+/// sample at once, over the mesh's edges): where a vertex's match is first looked for when
+/// only the sample's matches are known (the first of the sample where no path leads there).
+pub fn nearest_in_sample(mesh: &TriMesh, sample: &[u32]) -> Vec<u32> {
+    let n = mesh.num_vertices();
+    let (offsets, neighbours) = mesh.vertex_neighbours();
+    let mut home = vec![u32::MAX; n];
+    let mut queue = std::collections::VecDeque::with_capacity(n);
+    for &v in sample {
+        home[v as usize] = v;
+        queue.push_back(v);
+    }
+    while let Some(v) = queue.pop_front() {
+        for &w in &neighbours[offsets[v as usize]..offsets[v as usize + 1]] {
+            if home[w as usize] == u32::MAX {
+                home[w as usize] = home[v as usize];
+                queue.push_back(w);
+            }
+        }
+    }
+    let fallback = sample.first().copied().unwrap_or(0);
+    home.iter_mut()
+        .filter(|h| **h == u32::MAX)
+        .for_each(|h| *h = fallback);
+    home
+}
+
 /// Up to `count` of a mesh's vertices in farthest-point order (in space, from the vertex
 /// farthest from the centroid; among equally far ones the lowest index), so every prefix is
 /// spread evenly over the shape and none depends on the vertex numbering, placement or scale.
@@ -266,6 +293,42 @@ impl Tournament {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every vertex's home is a sample vertex at its least number of edges from the sample
+    /// (checked against a breadth-first search from each sample vertex), the sample its own.
+    #[test]
+    fn every_vertex_is_homed_at_a_nearest_sample_vertex_in_edges() {
+        let mesh = crate::mesh::icosphere(3);
+        let sample: Vec<u32> = (0..mesh.num_vertices() as u32).step_by(37).collect();
+        let home = nearest_in_sample(&mesh, &sample);
+        let (offsets, neighbours) = mesh.vertex_neighbours();
+        let hops_from = |s: u32| {
+            let mut hops = vec![usize::MAX; mesh.num_vertices()];
+            let mut queue = std::collections::VecDeque::from([s]);
+            hops[s as usize] = 0;
+            while let Some(v) = queue.pop_front() {
+                for &w in &neighbours[offsets[v as usize]..offsets[v as usize + 1]] {
+                    if hops[w as usize] == usize::MAX {
+                        hops[w as usize] = hops[v as usize] + 1;
+                        queue.push_back(w);
+                    }
+                }
+            }
+            hops
+        };
+        let hops: Vec<Vec<usize>> = sample.iter().map(|&s| hops_from(s)).collect();
+        for (v, &h) in home.iter().enumerate() {
+            let at = sample
+                .iter()
+                .position(|&s| s == h)
+                .expect("a sample vertex");
+            let least = hops.iter().map(|d| d[v]).min().unwrap();
+            assert_eq!(hops[at][v], least, "vertex {v}");
+        }
+        for &s in &sample {
+            assert_eq!(home[s as usize], s);
+        }
+    }
 
     /// The exhaustive search: every vertex's distance updated at every step.
     fn farthest_points_exhaustive(mesh: &TriMesh, count: usize) -> Vec<u32> {

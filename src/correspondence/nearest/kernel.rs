@@ -21,6 +21,11 @@ pub(super) struct Blocks {
     pub dim: usize,
     data: Vec<f32>,
     norms: Vec<f32>,
+    /// Each slot's squared norm over the first [`Blocks::head`] coordinates (infinity for
+    /// padding), for [`Prune`]'s bound.
+    head_norms: Vec<f32>,
+    /// Coordinates the pruned search takes first.
+    pub head: usize,
     /// The row of each slot (`u32::MAX` for padding).
     pub ids: Vec<u32>,
     /// Segment s's blocks are `start[s]..start[s + 1]`.
@@ -47,6 +52,8 @@ impl Blocks {
         let count = *start.last().unwrap();
         let mut data = vec![0f32; count * dim * LANES];
         let mut block_norms = vec![f32::INFINITY; count * LANES];
+        let mut head_norms = vec![f32::INFINITY; count * LANES];
+        let head = head_dims(dim);
         for (slot, &row) in ids.iter().enumerate() {
             if row == u32::MAX {
                 continue;
@@ -56,11 +63,16 @@ impl Blocks {
                 data[(b * dim + j) * LANES + l] = values[(row as usize, j)];
             }
             block_norms[slot] = norms[row as usize];
+            head_norms[slot] = (0..head)
+                .map(|j| f64::from(values[(row as usize, j)]).powi(2))
+                .sum::<f64>() as f32;
         }
         Blocks {
             dim,
             data,
             norms: block_norms,
+            head_norms,
+            head,
             ids,
             start,
         }
@@ -72,10 +84,35 @@ impl Blocks {
     }
 }
 
+/// The coordinates a pruned search takes first: a quarter of them (at least 8, a multiple
+/// of 4). On ZoomOut's steps (lion pose07, seeded by the previous step's map) a quarter left
+/// 16–24% of the blocks to finish at 60–95 coordinates, 42–49% of the products in all.
+pub(super) fn head_dims(dim: usize) -> usize {
+    (dim.div_ceil(4).next_multiple_of(4)).max(8).min(dim)
+}
+
+/// What a search may skip: a block of points none of whose lower bounds
+/// `‖q_h − p_h‖² − ‖q‖² ≤ ‖p‖² − 2q·p` (over the head `h` of the coordinates, [`head_dims`])
+/// falls below its query's limit — the least value found so far, or the seed's, plus
+/// `margin` for the f32 rounding of both — holds no nearer point and no tie, so its other
+/// coordinates are not multiplied.
+pub(super) struct Prune<'a> {
+    /// Per query: `‖q_h‖² − ‖q‖²`.
+    pub offset: &'a [f32],
+    /// Per query: a value some point reaches (its seed's), plus the margin; infinity when
+    /// none is known.
+    pub seed_limit: &'a [f32],
+    /// Per query: the rounding margin.
+    pub margin: &'a [f32],
+}
+
 /// Folds the points of `blocks[range]` into the running nearest point of each of the
 /// `best.len()` queries (rows of `queries`, row-major, `blocks.dim` each): `best` holds
 /// `‖p‖² − 2q·p`, `slot` the point's slot in the blocks. Among equal values the lowest slot
 /// wins, whatever the order the ranges come in.
+///
+/// With `prune`, blocks that cannot hold a query's nearest point are left after their head
+/// coordinates ([`Prune`]); the result is the same.
 pub(super) fn fold_nearest(
     kernel: Simd,
     queries: &[f32],
@@ -83,10 +120,15 @@ pub(super) fn fold_nearest(
     range: std::ops::Range<usize>,
     best: &mut [f32],
     slot: &mut [u32],
+    prune: Option<&Prune>,
 ) {
     assert_eq!(queries.len(), best.len() * blocks.dim);
     assert_eq!(best.len(), slot.len());
     assert!(range.end <= blocks.count());
+    if let Some(p) = prune {
+        assert!(p.offset.len() == best.len() && p.seed_limit.len() == best.len());
+        assert_eq!(p.margin.len(), best.len());
+    }
     match kernel {
         #[cfg(target_arch = "x86_64")]
         Simd::Avx512 => {
@@ -97,7 +139,7 @@ pub(super) fn fold_nearest(
             );
             // SAFETY: the CPU has AVX-512F and FMA (checked above); the slices' lengths are
             // checked above.
-            unsafe { avx512(queries, blocks, range, best, slot) }
+            unsafe { avx512(queries, blocks, range, best, slot, prune) }
         }
         #[cfg(target_arch = "x86_64")]
         Simd::Avx2 => {
@@ -106,7 +148,7 @@ pub(super) fn fold_nearest(
                 "AVX2 asked for on a CPU without it"
             );
             // SAFETY: the CPU has AVX2 and FMA (AVX-512 CPUs have both); lengths checked.
-            unsafe { avx2(queries, blocks, range, best, slot) }
+            unsafe { avx2(queries, blocks, range, best, slot, prune) }
         }
         _ => panic!("no fused kernel on this CPU: use the tiled products"),
     }
@@ -133,6 +175,25 @@ fn group<'a>(
     pad
 }
 
+/// Per query of the group at `s0` (the last repeated where fewer remain): its limit (the
+/// seed's, or its best so far plus the margin) and its offset; no pruning without `prune`.
+fn limits<const Q: usize>(
+    prune: Option<&Prune>,
+    best: &[f32],
+    s0: usize,
+) -> ([f32; Q], [f32; Q], [f32; Q]) {
+    let (mut limit, mut offset, mut margin) = ([f32::INFINITY; Q], [0f32; Q], [0f32; Q]);
+    if let Some(p) = prune {
+        for s in 0..Q {
+            let i = (s0 + s).min(best.len() - 1);
+            margin[s] = p.margin[i];
+            limit[s] = p.seed_limit[i].min(best[i] + margin[s]);
+            offset[s] = p.offset[i];
+        }
+    }
+    (limit, offset, margin)
+}
+
 /// Folds one query's lanes into its running best (lowest slot among equal values).
 fn fold_lanes(values: &[f32; LANES], slots: &[u32; LANES], best: &mut f32, slot: &mut u32) {
     for l in 0..LANES {
@@ -151,22 +212,48 @@ fn avx512(
     range: std::ops::Range<usize>,
     best: &mut [f32],
     slot: &mut [u32],
+    prune: Option<&Prune>,
 ) {
     use std::arch::x86_64::*;
     // 8 queries: 8 accumulators, a block load shared by 8 FMAs.
     const Q: usize = 8;
     let dim = blocks.dim;
+    let head = if prune.is_some() { blocks.head } else { dim };
     let mut pad = Vec::new();
     let lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
     for s0 in (0..best.len()).step_by(Q) {
         let q = group(queries, dim, s0, Q, &mut pad);
+        let (mut limit, offset, margin) = limits::<Q>(prune, best, s0);
         let mut value = [_mm512_set1_ps(f32::INFINITY); Q];
         let mut at = [_mm512_set1_epi32(-1); Q];
         for b in range.clone() {
             let data = &blocks.data[b * dim * LANES..(b + 1) * dim * LANES];
             let mut acc = [_mm512_setzero_ps(); Q];
-            for j in 0..dim {
+            for j in 0..head {
                 // SAFETY: j < dim, so the 16 floats at j·16 lie in the block's slice.
+                let p = unsafe { _mm512_loadu_ps(data.as_ptr().add(j * LANES)) };
+                for s in 0..Q {
+                    acc[s] = _mm512_fmadd_ps(_mm512_set1_ps(q[s * dim + j]), p, acc[s]);
+                }
+            }
+            if head < dim {
+                // SAFETY: 16 head norms.
+                let hn = unsafe { _mm512_loadu_ps(blocks.head_norms[b * LANES..].as_ptr()) };
+                let mut open = 0u16;
+                for s in 0..Q {
+                    let lb = _mm512_fnmadd_ps(
+                        _mm512_set1_ps(2.0),
+                        acc[s],
+                        _mm512_add_ps(hn, _mm512_set1_ps(offset[s])),
+                    );
+                    open |= _mm512_cmp_ps_mask(lb, _mm512_set1_ps(limit[s]), _CMP_LT_OQ);
+                }
+                if open == 0 {
+                    continue;
+                }
+            }
+            for j in head..dim {
+                // SAFETY: j < dim, as above.
                 let p = unsafe { _mm512_loadu_ps(data.as_ptr().add(j * LANES)) };
                 for s in 0..Q {
                     acc[s] = _mm512_fmadd_ps(_mm512_set1_ps(q[s * dim + j]), p, acc[s]);
@@ -181,6 +268,9 @@ fn avx512(
                 let better = _mm512_cmp_ps_mask(d, value[s], _CMP_LT_OQ);
                 value[s] = _mm512_mask_mov_ps(value[s], better, d);
                 at[s] = _mm512_mask_mov_epi32(at[s], better, slots);
+                if head < dim {
+                    limit[s] = limit[s].min(_mm512_reduce_min_ps(value[s]) + margin[s]);
+                }
             }
         }
         for s in 0..Q.min(best.len() - s0) {
@@ -203,35 +293,64 @@ fn avx2(
     range: std::ops::Range<usize>,
     best: &mut [f32],
     slot: &mut [u32],
+    prune: Option<&Prune>,
 ) {
     use std::arch::x86_64::*;
     // 4 queries × 2 halves: 8 accumulators of the 16 registers, two block loads shared by 8
     // FMAs.
     const Q: usize = 4;
     let dim = blocks.dim;
+    let head = if prune.is_some() { blocks.head } else { dim };
     let mut pad = Vec::new();
     let lanes = [
         _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
         _mm256_setr_epi32(8, 9, 10, 11, 12, 13, 14, 15),
     ];
+    let products = |acc: &mut [[__m256; 2]; Q], q: &[f32], data: &[f32], j: usize| {
+        // SAFETY: j < dim: the 16 floats at j·16 lie in the block's slice.
+        let (p0, p1) = unsafe {
+            let at = data.as_ptr().add(j * LANES);
+            (_mm256_loadu_ps(at), _mm256_loadu_ps(at.add(8)))
+        };
+        for s in 0..Q {
+            let x = _mm256_set1_ps(q[s * dim + j]);
+            acc[s][0] = _mm256_fmadd_ps(x, p0, acc[s][0]);
+            acc[s][1] = _mm256_fmadd_ps(x, p1, acc[s][1]);
+        }
+    };
     for s0 in (0..best.len()).step_by(Q) {
         let q = group(queries, dim, s0, Q, &mut pad);
+        let (mut limit, offset, margin) = limits::<Q>(prune, best, s0);
         let mut value = [[_mm256_set1_ps(f32::INFINITY); 2]; Q];
         let mut at = [[_mm256_set1_epi32(-1); 2]; Q];
         for b in range.clone() {
             let data = &blocks.data[b * dim * LANES..(b + 1) * dim * LANES];
             let mut acc = [[_mm256_setzero_ps(); 2]; Q];
-            for j in 0..dim {
-                // SAFETY: j < dim: the 16 floats at j·16 lie in the block's slice.
-                let (p0, p1) = unsafe {
-                    let at = data.as_ptr().add(j * LANES);
-                    (_mm256_loadu_ps(at), _mm256_loadu_ps(at.add(8)))
-                };
-                for s in 0..Q {
-                    let x = _mm256_set1_ps(q[s * dim + j]);
-                    acc[s][0] = _mm256_fmadd_ps(x, p0, acc[s][0]);
-                    acc[s][1] = _mm256_fmadd_ps(x, p1, acc[s][1]);
+            for j in 0..head {
+                products(&mut acc, q, data, j);
+            }
+            if head < dim {
+                let mut open = 0;
+                for h in 0..2 {
+                    let hn = &blocks.head_norms[b * LANES + 8 * h..b * LANES + 8 * h + 8];
+                    // SAFETY: 8 head norms.
+                    let hn = unsafe { _mm256_loadu_ps(hn.as_ptr()) };
+                    for (s, acc) in acc.iter().enumerate() {
+                        let lb = _mm256_fnmadd_ps(
+                            _mm256_set1_ps(2.0),
+                            acc[h],
+                            _mm256_add_ps(hn, _mm256_set1_ps(offset[s])),
+                        );
+                        let below = _mm256_cmp_ps::<_CMP_LT_OQ>(lb, _mm256_set1_ps(limit[s]));
+                        open |= _mm256_movemask_ps(below);
+                    }
                 }
+                if open == 0 {
+                    continue;
+                }
+            }
+            for j in head..dim {
+                products(&mut acc, q, data, j);
             }
             let first = _mm256_set1_epi32((b * LANES) as i32);
             for h in 0..2 {
@@ -248,6 +367,15 @@ fn avx2(
                         _mm256_castsi256_ps(slots),
                         better,
                     ));
+                }
+            }
+            if head < dim {
+                for s in 0..Q {
+                    let (mut v, both) = ([0f32; 8], _mm256_min_ps(value[s][0], value[s][1]));
+                    // SAFETY: an 8-element array.
+                    unsafe { _mm256_storeu_ps(v.as_mut_ptr(), both) };
+                    let least = v.into_iter().fold(f32::INFINITY, f32::min);
+                    limit[s] = limit[s].min(least + margin[s]);
                 }
             }
         }

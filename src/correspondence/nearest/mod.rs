@@ -22,7 +22,7 @@ use super::bucket;
 use crate::simd::Simd;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
-use kernel::{Blocks, fold_nearest};
+use kernel::{Blocks, Prune, fold_nearest};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Query rows per tile.
@@ -49,15 +49,34 @@ const ROUNDING: f32 = 2e-5;
 /// For each row of `queries`, the index of the nearest row of `points` (Euclidean; exact up
 /// to f32 rounding of near-ties).
 pub fn nearest_rows(queries: MatRef<'_, f64>, points: MatRef<'_, f64>) -> Vec<u32> {
+    nearest_rows_seeded(queries, points, None)
+}
+
+/// [`nearest_rows`] with a guess for each query (`seeds[i]`: a row of `points`, such as the
+/// previous ZoomOut step's match): the guess's distance bounds the search, which then skips
+/// blocks of points that cannot come nearer (the fused kernels' brute force). The result is
+/// the same whatever the guesses; good ones make it faster.
+pub fn nearest_rows_seeded(
+    queries: MatRef<'_, f64>,
+    points: MatRef<'_, f64>,
+    seeds: Option<&[u32]>,
+) -> Vec<u32> {
     assert_eq!(
         queries.ncols(),
         points.ncols(),
         "queries and points differ in dimension"
     );
+    if let Some(s) = seeds {
+        assert_eq!(s.len(), queries.nrows(), "one seed per query");
+        assert!(
+            s.iter().all(|&i| (i as usize) < points.nrows()),
+            "a seed is no point"
+        );
+    }
     let q = Rows::new(queries);
     let p = Rows::new(points);
     if p.len() < CLUSTERED_MIN_POINTS || q.len() < CLUSTERED_MIN_QUERIES {
-        return brute_force(&q, &p);
+        return brute_force(&q, &p, seeds);
     }
     clustered(&q, &p)
 }
@@ -136,18 +155,20 @@ fn products(tile: &mut Mat<f32>, a: MatRef<'_, f32>, b: MatRef<'_, f32>) {
 
 /// Every query against every point, the queries split over the cores: by the fused kernel
 /// where the CPU has one, else in tiles.
-fn brute_force(q: &Rows, p: &Rows) -> Vec<u32> {
-    brute_force_with(crate::simd::detected(), q, p)
+fn brute_force(q: &Rows, p: &Rows, seeds: Option<&[u32]>) -> Vec<u32> {
+    brute_force_with(crate::simd::detected(), q, p, seeds)
 }
 
-/// [`brute_force`] by the kernel of level `kernel` (at `Baseline`: the tiles).
-fn brute_force_with(kernel: Simd, q: &Rows, p: &Rows) -> Vec<u32> {
+/// [`brute_force`] by the kernel of level `kernel` (at `Baseline`: the tiles, which do not
+/// prune).
+fn brute_force_with(kernel: Simd, q: &Rows, p: &Rows, seeds: Option<&[u32]>) -> Vec<u32> {
     if kernel == Simd::Baseline {
         return brute_force_tiles(q, p);
     }
     let (nq, dim) = (q.len(), q.values.ncols());
     let blocks = Blocks::new(p.values.as_ref(), &p.norms, std::iter::once(0..p.len()));
     let rows = q.row_major();
+    let bounds = seeds.map(|s| Bounds::new(q, p, &rows, blocks.head, s));
     let mut out = vec![0u32; nq];
     let per = nq.div_ceil(threads(nq.div_ceil(QUERY_TILE)));
     // Points a chunk at a time, small enough to stay in L2 while all of a thread's queries
@@ -155,15 +176,24 @@ fn brute_force_with(kernel: Simd, q: &Rows, p: &Rows) -> Vec<u32> {
     let chunk = (256 * 1024 / (dim.max(1) * kernel::LANES * 4)).max(1);
     std::thread::scope(|scope| {
         for (t, part) in out.chunks_mut(per.max(1)).enumerate() {
-            let (blocks, rows) = (&blocks, &rows);
+            let (blocks, rows, bounds) = (&blocks, &rows, &bounds);
             scope.spawn(move || {
                 let (start, m) = (t * per, part.len());
                 let mut best = vec![f32::INFINITY; m];
                 let mut slot = vec![u32::MAX; m];
+                let prune = bounds.as_ref().map(|b| b.part(start..start + m));
                 for b0 in (0..blocks.count()).step_by(chunk) {
                     let b1 = (b0 + chunk).min(blocks.count());
                     let queries = &rows[start * dim..(start + m) * dim];
-                    fold_nearest(kernel, queries, blocks, b0..b1, &mut best, &mut slot);
+                    fold_nearest(
+                        kernel,
+                        queries,
+                        blocks,
+                        b0..b1,
+                        &mut best,
+                        &mut slot,
+                        prune.as_ref(),
+                    );
                 }
                 for (o, &s) in part.iter_mut().zip(&slot) {
                     *o = blocks.ids[s as usize];
@@ -172,6 +202,49 @@ fn brute_force_with(kernel: Simd, q: &Rows, p: &Rows) -> Vec<u32> {
         }
     });
     out
+}
+
+/// Each query's [`Prune`] terms: its head norm less its norm, its seed's value plus the
+/// rounding margin, the margin.
+struct Bounds {
+    offset: Vec<f32>,
+    seed_limit: Vec<f32>,
+    margin: Vec<f32>,
+}
+
+impl Bounds {
+    fn new(q: &Rows, p: &Rows, rows: &[f32], head: usize, seeds: &[u32]) -> Bounds {
+        let dim = q.values.ncols();
+        let largest = p.norms.iter().copied().fold(0f32, f32::max);
+        let (mut offset, mut seed_limit, mut margin) = (Vec::new(), Vec::new(), Vec::new());
+        for (i, &seed) in seeds.iter().enumerate() {
+            let row = &rows[i * dim..(i + 1) * dim];
+            let head_norm: f64 = row[..head].iter().map(|&x| f64::from(x).powi(2)).sum();
+            offset.push((head_norm - f64::from(q.norms[i])) as f32);
+            // Both the bound and the values it is held against are f32 sums of d products:
+            // four times the rounding allowance of a distance, on the largest norms.
+            let m = 4.0 * ROUNDING * (q.norms[i] + largest);
+            let s = seed as usize;
+            let dot: f64 = (0..dim)
+                .map(|j| f64::from(row[j]) * f64::from(p.values[(s, j)]))
+                .sum();
+            seed_limit.push((f64::from(p.norms[s]) - 2.0 * dot) as f32 + m);
+            margin.push(m);
+        }
+        Bounds {
+            offset,
+            seed_limit,
+            margin,
+        }
+    }
+
+    fn part(&self, range: std::ops::Range<usize>) -> Prune<'_> {
+        Prune {
+            offset: &self.offset[range.clone()],
+            seed_limit: &self.seed_limit[range.clone()],
+            margin: &self.margin[range],
+        }
+    }
 }
 
 /// [`brute_force`] in cache-sized tiles of products (any CPU).
@@ -284,7 +357,7 @@ impl Clusters {
         let count = (np / POINTS_PER_CLUSTER).max(1);
         let seeds: Vec<u32> = (0..count).map(|c| (c * np / count) as u32).collect();
         let low = p.leading(GROUPING_DIMS);
-        let cell = brute_force(&low, &low.gather(&seeds));
+        let cell = brute_force(&low, &low.gather(&seeds), None);
         let (original, start) = bucket(&cell, count);
         // Empty cells (a seed nearer another seed's duplicate) dropped.
         let start: Vec<usize> = std::iter::once(0)
@@ -350,6 +423,7 @@ fn clustered_with(kernel: Simd, q: &Rows, p: &Rows) -> Vec<u32> {
     let home = brute_force(
         &q.leading(GROUPING_DIMS),
         &clusters.centres.leading(GROUPING_DIMS),
+        None,
     );
     let (by_home, home_start) = bucket(&home, clusters.len());
     // Tasks: runs of at most QUERY_TILE queries sharing a nearest cluster.
@@ -472,7 +546,7 @@ impl<'a> GroupSearch<'a> {
             }
             if let Some(blocks) = &cl.blocks {
                 let range = blocks.start[c]..blocks.start[c + 1];
-                fold_nearest(cl.kernel, &rows, blocks, range, best, index);
+                fold_nearest(cl.kernel, &rows, blocks, range, best, index, None);
             } else {
                 let (a, b) = (cl.start[c], cl.start[c + 1]);
                 for p0 in (a..b).step_by(POINT_TILE) {
@@ -552,7 +626,7 @@ mod tests {
         }
         let (q, p) = (Rows::new(queries.as_ref()), Rows::new(points.as_ref()));
         for kernel in kernels() {
-            let found = brute_force_with(kernel, &q, &p);
+            let found = brute_force_with(kernel, &q, &p, None);
             brute_check(&queries, &points, &found);
             assert!(
                 !found.contains(&(np as u32 - 1)),
@@ -561,6 +635,65 @@ mod tests {
         }
         let found = nearest_rows(queries.as_ref(), points.as_ref());
         brute_check(&queries, &points, &found);
+    }
+
+    /// Seeds only bound the search: with good seeds (the answer itself), bad ones (the
+    /// farthest point) or random ones, every fused kernel finds exactly what it finds
+    /// unseeded, ties included (a point repeated), on an embedding-like surface at
+    /// dimensions with a head of 8 up to 24 (pruning too much, by a limit 1 lower, fails it).
+    #[test]
+    fn seeded_searches_find_what_unseeded_ones_find() {
+        let mut random = SplitMix64(23);
+        for dim in [9, 40, 95] {
+            let surface = |s: f64, t: f64, d: usize| {
+                let f = (d / 2 + 1) as f64;
+                if d.is_multiple_of(2) {
+                    (f * s).cos() + 0.3 * (f * t).sin()
+                } else {
+                    (f * s).sin() * t
+                }
+            };
+            let mut points = Mat::from_fn(3001, dim, |i, d| {
+                surface(i as f64 * 0.002, (i % 50) as f64 / 50.0, d)
+            });
+            let queries = Mat::from_fn(1003, dim, |i, d| {
+                surface(i as f64 * 0.0059 + 0.0003, (i % 37) as f64 / 37.0, d)
+                    + 0.01 * (random.next_f64() - 0.5)
+            });
+            for d in 0..dim {
+                points[(3000, d)] = points[(1200, d)];
+            }
+            let (q, p) = (Rows::new(queries.as_ref()), Rows::new(points.as_ref()));
+            for kernel in kernels().into_iter().filter(|&k| k != Simd::Baseline) {
+                let plain = brute_force_with(kernel, &q, &p, None);
+                brute_check(&queries, &points, &plain);
+                let farthest: Vec<u32> = (0..q.len())
+                    .map(|i| {
+                        let d = |j: usize| {
+                            (0..dim)
+                                .map(|c| (queries[(i, c)] - points[(j, c)]).powi(2))
+                                .sum::<f64>()
+                        };
+                        (0..p.len()).max_by(|&a, &b| d(a).total_cmp(&d(b))).unwrap() as u32
+                    })
+                    .collect();
+                let random_seeds: Vec<u32> = (0..q.len())
+                    .map(|_| (random.next_f64() * p.len() as f64) as u32 % p.len() as u32)
+                    .collect();
+                for (name, seeds) in [
+                    ("the answers", plain.clone()),
+                    ("the farthest points", farthest),
+                    ("random points", random_seeds),
+                ] {
+                    let seeded = brute_force_with(kernel, &q, &p, Some(&seeds));
+                    assert!(
+                        seeded == plain,
+                        "{kernel:?}, {dim} coordinates, seeded by {name}: {} queries differ",
+                        seeded.iter().zip(&plain).filter(|(a, b)| a != b).count()
+                    );
+                }
+            }
+        }
     }
 
     #[test]
