@@ -165,6 +165,27 @@ fn brute_force_with(kernel: Simd, q: &Rows, p: &Rows, seeds: Option<&[u32]>) -> 
     if kernel == Simd::Baseline {
         return brute_force_tiles(q, p);
     }
+    if let Some(seeds) = seeds {
+        // The queries in the order of their seeds, so that each group of 8 looks near one
+        // place and its blocks elsewhere can be skipped for all of them (a renumbered
+        // target's sample is scattered over the shape in its own order).
+        let mut order: Vec<u32> = (0..q.len() as u32).collect();
+        order.sort_by_key(|&i| seeds[i as usize]);
+        if !order.is_sorted() {
+            let sorted: Vec<u32> = order.iter().map(|&i| seeds[i as usize]).collect();
+            let found = brute_force_ordered(kernel, &q.gather(&order), p, Some(&sorted));
+            let mut out = vec![0u32; q.len()];
+            for (&i, f) in order.iter().zip(found) {
+                out[i as usize] = f;
+            }
+            return out;
+        }
+    }
+    brute_force_ordered(kernel, q, p, seeds)
+}
+
+/// [`brute_force_with`] for the queries in the order given.
+fn brute_force_ordered(kernel: Simd, q: &Rows, p: &Rows, seeds: Option<&[u32]>) -> Vec<u32> {
     let (nq, dim) = (q.len(), q.values.ncols());
     let blocks = Blocks::new(p.values.as_ref(), &p.norms, std::iter::once(0..p.len()));
     let rows = q.row_major();
