@@ -119,20 +119,19 @@ pub fn descriptors(
             w
         }
     };
+    // One product (φ ∘ φ) · (W · area): a column update per pair and descriptor instead
+    // streamed the N × count result k times (46k vertices: 0.3–0.4 s for a shape's 64).
     let n = vectors.nrows();
+    let squares = Mat::from_fn(n, k, |v, i| vectors[(v, i)] * vectors[(v, i)]);
+    let scaled = Mat::from_fn(k, count, |i, d| weights[(i, d)] * area);
     let mut out = Mat::<f64>::zeros(n, count);
-    for i in 0..k {
-        let phi = vectors.col(i);
-        for d in 0..count {
-            let w = weights[(i, d)] * area;
-            if w == 0.0 {
-                continue;
-            }
-            let mut col = out.col_mut(d);
-            for v in 0..n {
-                col[v] += w * phi[v] * phi[v];
-            }
-        }
-    }
+    faer::linalg::matmul::matmul(
+        out.as_mut(),
+        faer::Accum::Replace,
+        squares.as_ref(),
+        scaled.as_ref(),
+        1.0,
+        faer::Par::Seq,
+    );
     Ok(out)
 }
