@@ -292,16 +292,15 @@ fn landmark_set(
 ) -> Result<LandmarkSet> {
     let n = mesh.num_vertices();
     let l1 = values[1];
-    let field: Vec<f64> = (0..n)
-        .map(|v| {
-            (1..values.len())
-                .map(|i| {
-                    let phi = basis.vectors[(v, i)];
-                    (-options.landmark_t * values[i] / l1).exp() * phi * phi
-                })
-                .sum()
-        })
-        .collect();
+    // Column by column (the basis is column-major), each vertex's terms added in the same
+    // order as a sum over i would.
+    let mut field = vec![0.0; n];
+    for i in 1..values.len() {
+        let weight = (-options.landmark_t * values[i] / l1).exp();
+        for (f, &phi) in field.iter_mut().zip(basis.vectors.col(i).iter()) {
+            *f += weight * phi * phi;
+        }
+    }
     // Candidates: the highest maxima; then non-maximum suppression by geodesic distance, so
     // a plateau broken into several maxima (common on irregular triangulations) yields one
     // landmark. The radius is half the ADF's own smoothing length √(t/λ₁), ÷ √area:
