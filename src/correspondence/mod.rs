@@ -295,8 +295,8 @@ fn landmark_set(
     // Column by column (the basis is column-major), each vertex's terms added in the same
     // order as a sum over i would.
     let mut field = vec![0.0; n];
-    for i in 1..values.len() {
-        let weight = (-options.landmark_t * values[i] / l1).exp();
+    for (i, &value) in values.iter().enumerate().skip(1) {
+        let weight = (-options.landmark_t * value / l1).exp();
         for (f, &phi) in field.iter_mut().zip(basis.vectors.col(i).iter()) {
             *f += weight * phi * phi;
         }
