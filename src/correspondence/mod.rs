@@ -594,22 +594,29 @@ pub fn match_shapes(
     } else {
         (0..candidates.len()).map(Some).collect()
     };
-    for which in options_tried {
-        let (c0, residual) = fit_with(which.map(|w| candidates[w].1.as_slice()));
-        let c = fmap::zoomout_coarse(
-            c0.as_ref(),
-            &source.basis,
-            &target.basis,
-            coarse_k,
-            COARSE_STEP,
-            coarse_samples,
-        );
-        let energy = isometry_defect(&c, &source.basis.values, &target.basis.values);
+    // The candidates side by side, each on one core: their searches are too small to
+    // share two cores well (lion pairs: the candidate maps 0.13–0.25 s one after the other).
+    let scored = crate::eigen::par_map(&options_tried, |&which| {
+        crate::eigen::with_threads(1, || {
+            let (c0, residual) = fit_with(which.map(|w| candidates[w].1.as_slice()));
+            let c = fmap::zoomout_coarse(
+                c0.as_ref(),
+                &source.basis,
+                &target.basis,
+                coarse_k,
+                COARSE_STEP,
+                coarse_samples,
+            );
+            let energy = isometry_defect(&c, &source.basis.values, &target.basis.values);
+            (energy, c0, residual)
+        })
+    });
+    progress.check()?;
+    for (&which, (energy, c0, residual)) in options_tried.iter().zip(scored) {
         tried.push(energy);
         if best.as_ref().is_none_or(|b| energy < b.0) {
             best = Some((energy, c0, residual, which));
         }
-        progress.check()?;
     }
     let (_, c0, descriptor_residual, chosen) = best.expect("at least one map is tried");
     let landmarks = chosen.map(|w| {

@@ -47,8 +47,8 @@ pub mod pairs;
 pub mod slicing;
 mod system;
 
-pub(crate) use base::machine::available_cores;
 pub use base::machine::{MachineInfo, limit_heap_retention, machine_info};
+pub(crate) use base::machine::{available_cores, par_map, with_threads};
 pub use base::residual::relative_residuals;
 pub use block::AdapterInfo;
 pub use chfsi::{FilteredSubspace, ITERATIVE_TOLERANCE_FLOOR, spectral_upper_bound};

@@ -140,11 +140,10 @@ impl Rows {
     }
 }
 
+/// Threads for `tasks` pieces of work: the cores this thread may use (all, or the cap a
+/// caller set, as for the solvers).
 fn threads(tasks: usize) -> usize {
-    std::thread::available_parallelism()
-        .map_or(1, |t| t.get())
-        .min(tasks)
-        .max(1)
+    crate::eigen::available_cores().min(tasks).max(1)
 }
 
 /// `tile = a[rows] · b[cols]ᵀ`.
