@@ -85,8 +85,9 @@ impl Blocks {
 }
 
 /// The coordinates a pruned search takes first: a quarter of them (at least 8, a multiple
-/// of 4). On ZoomOut's steps (lion pose07, seeded by the previous step's map) a quarter left
-/// 16–24% of the blocks to finish at 60–95 coordinates, 42–49% of the products in all.
+/// of 4). Simulated in numpy on ZoomOut's steps (lion pose07, seeded by the previous step's
+/// map), a quarter left 16–24% of the blocks to finish at 60–95 coordinates, 42–49% of the
+/// products in all (a sixth or a third of them: more products or less pruning).
 pub(super) fn head_dims(dim: usize) -> usize {
     (dim.div_ceil(4).next_multiple_of(4)).max(8).min(dim)
 }
