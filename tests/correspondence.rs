@@ -225,21 +225,27 @@ fn adf_bin() -> &'static str {
     env!("CARGO_BIN_EXE_adf")
 }
 
+/// Runs an `adf` command that must succeed (its stderr shown where it does not).
+fn run_ok(command: &mut Command) -> std::process::Output {
+    let out = command.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// `adf match SOURCE TARGET --out OUT --quiet`, which must succeed: the map it wrote.
 fn match_files(source: &Path, target: &Path, out: &Path) -> Vec<i64> {
-    let run = Command::new(adf_bin())
-        .arg("match")
-        .arg(source)
-        .arg(target)
-        .arg("--out")
-        .arg(out)
-        .arg("--quiet")
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    run_ok(
+        Command::new(adf_bin())
+            .arg("match")
+            .arg(source)
+            .arg(target)
+            .arg("--out")
+            .arg(out)
+            .arg("--quiet"),
     );
     adf::output::read_npy_indices(out).unwrap()
 }
@@ -256,19 +262,14 @@ fn the_command_line_matches_and_scores() {
     let m = match_files(&source, &target, &map);
     assert_eq!(m.len(), 7325);
     assert!(m.iter().all(|&v| (0..5000).contains(&v)));
-    let out = Command::new(adf_bin())
-        .args(["evaluate", "--json", "--quiet", "--map"])
-        .arg(&map)
-        .arg("--source")
-        .arg(&source)
-        .arg("--truth")
-        .arg(shared("matching/lion_remeshed/lion_pose03_remeshed.gt.npy"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = run_ok(
+        Command::new(adf_bin())
+            .args(["evaluate", "--json", "--quiet", "--map"])
+            .arg(&map)
+            .arg("--source")
+            .arg(&source)
+            .arg("--truth")
+            .arg(shared("matching/lion_remeshed/lion_pose03_remeshed.gt.npy")),
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(v["score"]["mean_error"].as_f64().unwrap() < 0.025, "{v}");
@@ -331,19 +332,14 @@ fn one_source_against_several_targets_gives_each_its_own_map() {
         .map(|i| shared(&format!("meshes/poses/lion/lion_pose0{i}.obj")))
         .collect();
     let out_dir = dir.path().join("maps");
-    let run = Command::new(adf_bin())
-        .arg("match")
-        .arg(&source)
-        .args(&targets)
-        .arg("--out-dir")
-        .arg(&out_dir)
-        .args(["--json", "--quiet"])
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    let run = run_ok(
+        Command::new(adf_bin())
+            .arg("match")
+            .arg(&source)
+            .args(&targets)
+            .arg("--out-dir")
+            .arg(&out_dir)
+            .args(["--json", "--quiet"]),
     );
     let summary: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
     let matches = summary["matches"].as_array().unwrap();
@@ -471,17 +467,12 @@ fn the_command_line_computes_geodesics() {
     let out_path = dir.path().join("d.npy");
     let sphere = dir.path().join("sphere.obj");
     adf::output::write_obj(&sphere, &adf::mesh::icosphere(4)).unwrap();
-    let out = Command::new(adf_bin())
-        .arg("geodesic")
-        .arg(&sphere)
-        .args(["--from", "0", "--quiet", "--out"])
-        .arg(&out_path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        Command::new(adf_bin())
+            .arg("geodesic")
+            .arg(&sphere)
+            .args(["--from", "0", "--quiet", "--out"])
+            .arg(&out_path),
     );
     let (shape, d) = adf::output::read_npy(&out_path).unwrap();
     assert_eq!(shape, vec![2562]);

@@ -622,6 +622,17 @@ mod tests {
         }
     }
 
+    /// Coordinate `d` of a surface wound through the dimensions (what an embedding looks
+    /// like), at parameters `s` and `t`.
+    fn surface(s: f64, t: f64, d: usize) -> f64 {
+        let f = (d / 2 + 1) as f64;
+        if d.is_multiple_of(2) {
+            (f * s).cos() + 0.3 * (f * t).sin()
+        } else {
+            (f * s).sin() * t
+        }
+    }
+
     /// The kernels this CPU can run: the tiles (`Baseline`) always, the fused ones it
     /// supports.
     fn kernels() -> Vec<Simd> {
@@ -665,14 +676,6 @@ mod tests {
     fn seeded_searches_find_what_unseeded_ones_find() {
         let mut random = SplitMix64(23);
         for dim in [9, 40, 95] {
-            let surface = |s: f64, t: f64, d: usize| {
-                let f = (d / 2 + 1) as f64;
-                if d.is_multiple_of(2) {
-                    (f * s).cos() + 0.3 * (f * t).sin()
-                } else {
-                    (f * s).sin() * t
-                }
-            };
             let mut points = Mat::from_fn(3001, dim, |i, d| {
                 surface(i as f64 * 0.002, (i % 50) as f64 / 50.0, d)
             });
@@ -724,14 +727,6 @@ mod tests {
         // threshold for the clustered search, so it is called directly.)
         let mut random = SplitMix64(11);
         let dim = 40;
-        let surface = |s: f64, t: f64, d: usize| {
-            let f = (d / 2 + 1) as f64;
-            if d.is_multiple_of(2) {
-                (f * s).cos() + 0.3 * (f * t).sin()
-            } else {
-                (f * s).sin() * t
-            }
-        };
         let points = Mat::from_fn(5000, dim, |i, d| {
             surface(i as f64 * 0.00125, (i % 50) as f64 / 50.0, d)
         });
