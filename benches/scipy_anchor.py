@@ -5,6 +5,7 @@ on the same cotangent Laplacian and lumped mass, built here independently with n
 Usage: scipy_anchor.py MESH.obj K  ->  one JSON line on stdout.
 Run with OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 for the single-thread anchor.
 """
+
 import json
 import resource
 import sys
@@ -39,7 +40,9 @@ def cotan_laplacian(v, f):
         rows += [i, j, i, j]
         cols += [j, i, i, j]
         vals += [-0.5 * cot, -0.5 * cot, 0.5 * cot, 0.5 * cot]
-    L = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    L = sp.csc_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+    )
     mass = np.zeros(n)
     for k in range(3):
         np.add.at(mass, f[:, k], area / 3.0)
@@ -61,14 +64,18 @@ def main():
         np.maximum(np.abs(vals), lam1) * np.linalg.norm(M @ vecs, axis=0)
     )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    print(json.dumps({
-        "seconds_operator": t1 - t0,
-        "seconds_solve": t2 - t1,
-        "seconds_total": t2 - t0,
-        "peak_rss_bytes": peak,
-        "max_relative_residual": float(res.max()),
-        "eigenvalues": vals.tolist(),
-    }))
+    print(
+        json.dumps(
+            {
+                "seconds_operator": t1 - t0,
+                "seconds_solve": t2 - t1,
+                "seconds_total": t2 - t0,
+                "peak_rss_bytes": peak,
+                "max_relative_residual": float(res.max()),
+                "eigenvalues": vals.tolist(),
+            }
+        )
+    )
 
 
 if __name__ == "__main__":
