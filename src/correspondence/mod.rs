@@ -248,10 +248,12 @@ impl Shape {
             // takes half of them beside it (the armadillo's 58k -> 14.6k: 5.6-5.8 s against
             // 7.1-7.4 s split evenly; near-equal sizes gain nothing from it).
             let (a, b) = (first.num_vertices(), second.num_vertices());
-            let [own_first, own_second] = match () {
-                _ if a > 2 * b => [options, &halves[1]],
-                _ if b > 2 * a => [&halves[0], options],
-                _ => [&halves[0], &halves[1]],
+            let [own_first, own_second] = if a > 2 * b {
+                [options, &halves[1]]
+            } else if b > 2 * a {
+                [&halves[0], options]
+            } else {
+                [&halves[0], &halves[1]]
             };
             std::thread::scope(|scope| {
                 let second = scope.spawn(|| Shape::new(second, own_second, &silent));

@@ -222,6 +222,13 @@ fn avx512(
     let head = if prune.is_some() { blocks.head } else { dim };
     let mut pad = Vec::new();
     let lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    let products = |acc: &mut [__m512; Q], q: &[f32], data: &[f32], j: usize| {
+        // SAFETY: j < dim, so the 16 floats at j·16 lie in the block's slice.
+        let p = unsafe { _mm512_loadu_ps(data.as_ptr().add(j * LANES)) };
+        for s in 0..Q {
+            acc[s] = _mm512_fmadd_ps(_mm512_set1_ps(q[s * dim + j]), p, acc[s]);
+        }
+    };
     for s0 in (0..best.len()).step_by(Q) {
         let q = group(queries, dim, s0, Q, &mut pad);
         let (mut limit, offset, margin) = limits::<Q>(prune, best, s0);
@@ -231,11 +238,7 @@ fn avx512(
             let data = &blocks.data[b * dim * LANES..(b + 1) * dim * LANES];
             let mut acc = [_mm512_setzero_ps(); Q];
             for j in 0..head {
-                // SAFETY: j < dim, so the 16 floats at j·16 lie in the block's slice.
-                let p = unsafe { _mm512_loadu_ps(data.as_ptr().add(j * LANES)) };
-                for s in 0..Q {
-                    acc[s] = _mm512_fmadd_ps(_mm512_set1_ps(q[s * dim + j]), p, acc[s]);
-                }
+                products(&mut acc, q, data, j);
             }
             if head < dim {
                 // SAFETY: 16 head norms.
@@ -254,11 +257,7 @@ fn avx512(
                 }
             }
             for j in head..dim {
-                // SAFETY: j < dim, as above.
-                let p = unsafe { _mm512_loadu_ps(data.as_ptr().add(j * LANES)) };
-                for s in 0..Q {
-                    acc[s] = _mm512_fmadd_ps(_mm512_set1_ps(q[s * dim + j]), p, acc[s]);
-                }
+                products(&mut acc, q, data, j);
             }
             let norms = &blocks.norms[b * LANES..(b + 1) * LANES];
             // SAFETY: 16 norms.
