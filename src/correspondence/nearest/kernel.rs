@@ -63,9 +63,8 @@ impl Blocks {
                 data[(b * dim + j) * LANES + l] = values[(row as usize, j)];
             }
             block_norms[slot] = norms[row as usize];
-            head_norms[slot] = (0..head)
-                .map(|j| f64::from(values[(row as usize, j)]).powi(2))
-                .sum::<f64>() as f32;
+            head_norms[slot] =
+                super::squared_norm((0..head).map(|j| f64::from(values[(row as usize, j)]))) as f32;
         }
         Blocks {
             dim,

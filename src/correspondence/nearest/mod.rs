@@ -91,18 +91,14 @@ impl Rows {
     fn new(m: MatRef<'_, f64>) -> Rows {
         let values = Mat::<f32>::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] as f32);
         let norms = (0..m.nrows())
-            .map(|i| (0..m.ncols()).map(|j| m[(i, j)].powi(2)).sum::<f64>() as f32)
+            .map(|i| squared_norm((0..m.ncols()).map(|j| m[(i, j)])) as f32)
             .collect();
         Rows { values, norms }
     }
 
     fn from_f32(values: Mat<f32>) -> Rows {
         let norms = (0..values.nrows())
-            .map(|i| {
-                (0..values.ncols())
-                    .map(|j| f64::from(values[(i, j)]).powi(2))
-                    .sum::<f64>() as f32
-            })
+            .map(|i| squared_norm((0..values.ncols()).map(|j| f64::from(values[(i, j)]))) as f32)
             .collect();
         Rows { values, norms }
     }
@@ -138,6 +134,11 @@ impl Rows {
         let dims = dims.min(self.values.ncols());
         Rows::from_f32(self.values.as_ref().subcols(0, dims).to_owned())
     }
+}
+
+/// `Σ x²`, summed in f64 in the order given (the norms every bound is taken from).
+fn squared_norm(values: impl Iterator<Item = f64>) -> f64 {
+    values.map(|x| x.powi(2)).sum()
 }
 
 /// Threads for `tasks` pieces of work: the cores this thread may use (all, or the cap a
@@ -239,7 +240,7 @@ impl Bounds {
         let (mut offset, mut seed_limit, mut margin) = (Vec::new(), Vec::new(), Vec::new());
         for (i, &seed) in seeds.iter().enumerate() {
             let row = &rows[i * dim..(i + 1) * dim];
-            let head_norm: f64 = row[..head].iter().map(|&x| f64::from(x).powi(2)).sum();
+            let head_norm = squared_norm(row[..head].iter().map(|&x| f64::from(x)));
             offset.push((head_norm - f64::from(q.norms[i])) as f32);
             // Both the bound and the values it is held against are f32 sums of d products:
             // four times the rounding allowance of a distance, on the largest norms.
