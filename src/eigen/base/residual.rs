@@ -106,6 +106,16 @@ pub(crate) fn residual_parts(op: &LaplaceBeltrami, vectors: MatRef<'_, f64>) -> 
     residual_parts_at(op, vectors, None, None)
 }
 
+/// [`residual_parts`] with `scratch`'s columns (when it has [`residual_scratch_columns`])
+/// holding the products.
+pub(crate) fn residual_parts_in(
+    op: &LaplaceBeltrami,
+    vectors: MatRef<'_, f64>,
+    scratch: MatMut<'_, f64>,
+) -> Vec<[f64; 3]> {
+    residual_parts_at(op, vectors, None, Some(scratch))
+}
+
 /// [`residual_parts`] at the given values (`None`: at the Rayleigh quotients). Each thread
 /// takes a contiguous run of groups with one `Lx` buffer of its own; a lumped mass is
 /// applied on the fly.
