@@ -904,3 +904,55 @@ fn render_draws_a_map_file_and_refuses_a_wrong_one() {
     assert!(err.contains("map.npy") && err.contains("entry 11"), "{err}");
     assert!(!bad.exists());
 }
+
+/// `ADF_SIMD` caps the instruction width of adf's own loops (to measure the narrower
+/// variants on a wider CPU): the JSON names the level run and the CPU's, the AVX2 variant's
+/// eigenpairs are the widest one's bit for bit (each entry takes the same fused
+/// multiply-adds in the same order), the scalar one's agree to rounding, and a value it
+/// does not name is reported and ignored.
+#[test]
+fn simd_cap_runs_the_narrower_kernels_with_the_same_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |cap: Option<&str>, name: &str| {
+        let out = dir.path().join(name);
+        let mut command = Command::new(env!("CARGO_BIN_EXE_adf"));
+        command.env_remove("ADF_SIMD");
+        if let Some(cap) = cap {
+            command.env("ADF_SIMD", cap);
+        }
+        let o = command
+            .args(["eigen", &spot(), "-k", "24", "--json", "--quiet", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let v = stdout_json(&o);
+        let (_, evecs) = adf::output::read_npy(&out.join("evecs.npy")).unwrap();
+        let (_, evals) = adf::output::read_npy(&out.join("evals.npy")).unwrap();
+        let simd = v["machine"]["simd"].as_str().unwrap().to_string();
+        (
+            simd,
+            evals,
+            evecs,
+            String::from_utf8_lossy(&o.stderr).to_string(),
+        )
+    };
+    let (widest, evals, evecs, _) = run(None, "cpu");
+    let (avx2, evals2, evecs2, _) = run(Some("AVX2"), "avx2");
+    match widest.as_str() {
+        "AVX-512" => assert_eq!(avx2, "AVX2 (ADF_SIMD; the CPU has AVX-512)"),
+        other => assert_eq!(avx2, other, "a cap never widens"),
+    }
+    assert!(evals2 == evals && evecs2 == evecs, "AVX2 variant differs");
+    let (scalar, evals0, _, _) = run(Some("baseline"), "baseline");
+    assert!(scalar.starts_with("baseline"), "{scalar}");
+    for (a, b) in evals0.iter().zip(&evals) {
+        assert!(
+            (a - b).abs() <= 1e-10 * b.abs().max(evals[1]),
+            "{a} against {b}"
+        );
+    }
+    let (ignored, evals_bad, _, stderr) = run(Some("sse9"), "bad");
+    assert!(stderr.contains("ADF_SIMD=\"sse9\" ignored"), "{stderr}");
+    assert_eq!(ignored, widest);
+    assert_eq!(evals_bad, evals);
+}
