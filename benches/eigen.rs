@@ -202,24 +202,31 @@ fn main() {
     // `--large`: memory per vertex at scale (k = 100; generated once into
     // target/bench-meshes, the 10M sphere's OBJ is ~0.9 GB). Minutes to an hour each.
     if large {
-        let generated = |name: &str, make: &dyn Fn() -> adf::mesh::TriMesh| {
+        // A mesh no filter asks for is not generated (the 10M sphere takes minutes).
+        let wanted = |case: &str| {
+            filters.is_empty()
+                || filters
+                    .iter()
+                    .any(|f| case.contains(f.split(':').next().unwrap_or(f.as_str())))
+        };
+        let generated = |name: &str, case: &str, make: &dyn Fn() -> adf::mesh::TriMesh| {
             let path = dir.join(name);
-            if !path.exists() {
+            if wanted(case) && !path.exists() {
                 adf::output::write_obj(&path, &make()).unwrap();
             }
             path
         };
-        let s8 = generated("icosphere8.obj", &|| adf::mesh::icosphere(8));
-        let s9 = generated("icosphere9.obj", &|| adf::mesh::icosphere(9));
+        let s8 = generated("icosphere8.obj", "sphere655k", &|| adf::mesh::icosphere(8));
+        let s9 = generated("icosphere9.obj", "sphere2.6M", &|| adf::mesh::icosphere(9));
         cases.push(case("sphere655k", &s8, 100, &[], false));
         cases.push(case("sphere2.6M", &s9, 100, &[], false));
         if dragon.exists() {
-            let d4 = generated("dragon_1.74M.obj", &|| {
+            let d4 = generated("dragon_1.74M.obj", "dragon1.74M", &|| {
                 adf::mesh::subdivided(&adf::mesh::load(&dragon).unwrap(), 1)
             });
             cases.push(case("dragon1.74M", &d4, 100, &[], false));
         }
-        let s10 = generated("icosphere10.obj", &|| adf::mesh::icosphere(10));
+        let s10 = generated("icosphere10.obj", "sphere10M", &|| adf::mesh::icosphere(10));
         cases.push(case("sphere10M", &s10, 100, &[], false));
     }
     let scipy = !no_scipy && scipy_available();
@@ -391,16 +398,18 @@ fn main() {
             totals.push((case.name, case.k, total));
         }
     }
-    let find = |k| {
-        totals
-            .iter()
-            .find(|t| t.0 == "sphere163k" && t.1 == k)
-            .map(|t| t.2)
-    };
-    if let (Some(t100), Some(t1000)) = (find(100), find(1000)) {
+    let find = |name: &str, k| totals.iter().find(|t| t.0 == name && t.1 == k).map(|t| t.2);
+    if let (Some(t100), Some(t1000)) = (find("sphere163k", 100), find("sphere163k", 1000)) {
         println!(
             "sphere163k: time(k = 1000) / time(k = 100) = {:.1}",
             t1000 / t100
+        );
+    }
+    // #28: time growing no faster than N (4× the vertices: ≤ 4.4).
+    if let (Some(small), Some(large)) = (find("sphere655k", 100), find("sphere2.6M", 100)) {
+        println!(
+            "k = 100: time(2.62M sphere) / time(655k sphere) = {:.2} (4x the vertices)",
+            large / small
         );
     }
 }
