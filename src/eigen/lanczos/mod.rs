@@ -743,8 +743,9 @@ impl ShiftInvertLanczos<'_> {
                     // the target on fine, irregular meshes whatever the Krylov estimate says
                     // (the 435k dragon: 2e-7): one step of refined inverse iteration with
                     // Rayleigh–Ritz removes it (dragon: 1.9e-9). Only the rough pairs take
-                    // the step (18–19 of 100 on the 2.62M sphere), made M-orthogonal to the
-                    // others, which keep theirs; where that is not enough, every pair takes it.
+                    // the step (19 of 100 on the 2.62M sphere), made M-orthogonal to the
+                    // others, which keep their columns and the residuals just checked; where
+                    // that is not enough, every pair takes it.
                     let rough: Vec<usize> = (0..k)
                         .filter(|&j| residuals[j] > POLISH_ABOVE * self.options.tolerance)
                         .collect();

@@ -16,9 +16,10 @@ use crate::eigen::base::small_eigen::sym_eig_desc;
 use faer::prelude::*;
 use faer::{Mat, MatMut, MatRef};
 
-/// A pair whose residual is above this share of the tolerance takes the polish step: the
-/// margin keeps one just below it from being left just above it by the projection off the
-/// refined ones, which moves it by no more than the refined vectors' overlap with it.
+/// A pair whose residual is above this share of the tolerance takes the polish step. The
+/// pairs it keeps are not touched, so the margin is headroom, not safety: on the 2.62M
+/// sphere it refines 19 pairs instead of the 18 above the tolerance, and the largest
+/// residual left is 1.5e-9 instead of 8.4e-9 of the 1e-8 asked.
 pub(super) const POLISH_ABOVE: f64 = 0.5;
 
 /// `xᵀ A x` for the operator `apply(x_c, out) : out = A x_c`, a chunk of `scratch`'s width
