@@ -132,6 +132,17 @@ fn median_run(mut runs: Vec<Value>) -> Option<Median> {
     Some((runs.swap_remove(runs.len() / 2), lo, hi))
 }
 
+/// Whether the command line's filters ask for the case `name` at `k` (no filters: every
+/// case). A filter is a name part, or `name:k` for one case; with `k` None, only the name
+/// part is compared (a mesh any of the case's k would need).
+fn selected(filters: &[&String], name: &str, k: Option<usize>) -> bool {
+    filters.is_empty()
+        || filters.iter().any(|f| match f.split_once(':') {
+            Some((part, fk)) => name.contains(part) && k.is_none_or(|k| fk == k.to_string()),
+            None => name.contains(f.as_str()),
+        })
+}
+
 fn main() {
     let args: Vec<String> = std::env::args()
         .skip(1)
@@ -203,12 +214,7 @@ fn main() {
     // target/bench-meshes, the 10M sphere's OBJ is ~0.9 GB). Minutes to an hour each.
     if large {
         // A mesh no filter asks for is not generated (the 10M sphere takes minutes).
-        let wanted = |case: &str| {
-            filters.is_empty()
-                || filters
-                    .iter()
-                    .any(|f| case.contains(f.split(':').next().unwrap_or(f.as_str())))
-        };
+        let wanted = |case: &str| selected(&filters, case, None);
         let generated = |name: &str, case: &str, make: &dyn Fn() -> adf::mesh::TriMesh| {
             let path = dir.join(name);
             if wanted(case) && !path.exists() {
@@ -267,12 +273,7 @@ fn main() {
     );
     let mut totals: Vec<(&str, usize, f64)> = Vec::new();
     for case in &cases {
-        // A filter is a name part, or `name:k` for one case.
-        let matches = |f: &str| match f.split_once(':') {
-            Some((name, k)) => case.name.contains(name) && k == case.k.to_string(),
-            None => case.name.contains(f),
-        };
-        if !filters.is_empty() && !filters.iter().any(|f| matches(f.as_str())) {
+        if !selected(&filters, case.name, Some(case.k)) {
             continue;
         }
         if !case.mesh.exists() {
