@@ -150,18 +150,20 @@ fn p2p_among(
     // The previous map's matches as guesses (a source vertex outside the candidates: the
     // first candidate, a weak but valid guess).
     let seeds = previous.map(|prev| {
-        let mut slot = vec![0u32; source.n()];
+        let matched = |i: usize| prev[rows.map_or(i, |r| r[i] as usize)];
         match candidates {
-            Some(s) => s
-                .iter()
-                .enumerate()
-                .for_each(|(i, &v)| slot[v as usize] = i as u32),
-            None => slot.iter_mut().enumerate().for_each(|(i, x)| *x = i as u32),
+            // The points searched are the candidates: a match as its position among them.
+            Some(s) => {
+                let mut slot = vec![0u32; source.n()];
+                s.iter()
+                    .enumerate()
+                    .for_each(|(i, &v)| slot[v as usize] = i as u32);
+                (0..queries.nrows())
+                    .map(|i| slot[matched(i) as usize])
+                    .collect::<Vec<u32>>()
+            }
+            None => (0..queries.nrows()).map(matched).collect(),
         }
-        let row = |i: usize| rows.map_or(i, |r| r[i] as usize);
-        (0..queries.nrows())
-            .map(|i| slot[prev[row(i)] as usize])
-            .collect::<Vec<u32>>()
     });
     let nearest = nearest_rows_seeded(queries.as_ref(), embedded.as_ref(), seeds.as_deref());
     match candidates {
