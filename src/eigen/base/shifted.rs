@@ -17,7 +17,7 @@ use faer::{MatMut, Par, Side};
 /// (σ > 0), `LDLᵀ` without pivoting when it may be indefinite (σ < 0, the shifts of spectrum
 /// slices), whose pivots give K's inertia.
 pub(crate) struct ShiftedFactor {
-    /// The factor in compressed columns, for the block solves (faer's own copy is dropped).
+    /// The factor in compressed columns, for the block solves (made in faer's values' memory).
     column: ColumnFactor,
     indefinite: bool,
 }
@@ -148,8 +148,7 @@ impl ShiftedFactor {
     ) -> Result<Self> {
         let values = Self::factor_values(k, symbolic, sigma, par)?;
         let indefinite = sigma < 0.0;
-        let column = ColumnFactor::new(symbolic, &values, indefinite);
-        drop(values);
+        let column = ColumnFactor::new(symbolic, values, indefinite);
         let column = column.split_for(split_for);
         let f = ShiftedFactor { column, indefinite };
         if indefinite {

@@ -4,8 +4,9 @@
 //! faer factorises (supernodal, fill-reducing ordering); its solve then works supernode by
 //! supernode with small dense products, which on mesh Laplacians (supernodes of a few
 //! columns) spends most of its time planning and copying: 0.4 ms per right-hand side on a
-//! 14k-vertex mesh. Here the factor is copied once into compressed columns and the
-//! right-hand sides are interleaved by rows (`W` values per row, one SIMD register for
+//! 14k-vertex mesh. Here the factor is rewritten once, in faer's own memory, into
+//! compressed columns whose row lists the columns of a supernode share, and the right-hand
+//! sides are interleaved by rows (`W` values per row, one SIMD register for
 //! `W = 8`), so each factor entry costs one fused multiply-add on a whole row of the block:
 //! the solve streams the factor once per sweep, at memory speed.
 //!
@@ -71,7 +72,12 @@ pub(crate) struct ColumnFactor {
     /// Column j's entries in rows of the top are `top_from[j]..col_ptr[j + 1]` (its entries
     /// are sorted by row); for a column of the top itself, `col_ptr[j + 1]`.
     top_from: Vec<usize>,
+    /// The rows of every column, shared: column j's are `rows[row_start[j]..]`, as many as
+    /// its entries. The columns of a supernode share one list (each the one before without
+    /// its first row), so the rows cost a few percent of the factor's memory instead of half
+    /// of it again.
     rows: Vec<u32>,
+    row_start: Vec<usize>,
     vals: Vec<f64>,
     /// `L_jj` for a Cholesky factor, the pivots `D_j` for `LDLᵀ` (whose L has a unit diagonal).
     diag: Vec<f64>,
@@ -116,69 +122,137 @@ pub(crate) fn factor_diagonal(symbolic: &SymbolicCholesky<usize>, values: &[f64]
     }
 }
 
+/// The rows of a factor's columns, each column's a slice of one shared list
+/// ([`ColumnFactor::rows_of`]).
+struct SharedRows {
+    rows: Vec<u32>,
+    row_start: Vec<usize>,
+    /// The last column's number of rows.
+    last_len: usize,
+}
+
+impl SharedRows {
+    fn with_columns(n: usize) -> Self {
+        SharedRows {
+            rows: Vec::new(),
+            row_start: Vec::with_capacity(n),
+            last_len: 0,
+        }
+    }
+
+    /// A column with rows of its own.
+    fn push_column(&mut self, rows: impl Iterator<Item = u32>) {
+        let start = self.rows.len();
+        self.row_start.push(start);
+        self.rows.extend(rows);
+        self.last_len = self.rows.len() - start;
+    }
+
+    /// A column with `rows`, sharing the previous column's list where they are that list
+    /// without its first row (the next column of a supernode, in any numbering).
+    fn push_or_share(&mut self, rows: &[u32]) {
+        if let Some(&prev) = self.row_start.last()
+            && self.last_len == rows.len() + 1
+            && &self.rows[prev + 1..prev + self.last_len] == rows
+        {
+            self.row_start.push(prev + 1);
+            self.last_len = rows.len();
+            return;
+        }
+        self.push_column(rows.iter().copied());
+    }
+
+    /// Appends a list of rows for columns to share; returns where it starts.
+    fn push_supernode(&mut self, rows: impl Iterator<Item = u32>) -> usize {
+        let first = self.rows.len();
+        self.rows.extend(rows);
+        first
+    }
+
+    /// A column of `len` rows starting at `start` of the list.
+    fn share_column(&mut self, start: usize, len: usize) {
+        self.row_start.push(start);
+        self.last_len = len;
+    }
+
+    fn finish(mut self) -> (Vec<u32>, Vec<usize>) {
+        self.rows.shrink_to_fit();
+        (self.rows, self.row_start)
+    }
+}
+
 impl ColumnFactor {
-    /// Copies faer's factor (`values` of `symbolic`; `unit`: an `LDLᵀ` factor); see
-    /// [`Self::split_for`] for the solves of narrow blocks.
-    pub(crate) fn new(symbolic: &SymbolicCholesky<usize>, values: &[f64], unit: bool) -> Self {
+    /// faer's factor (`values` of `symbolic`; `unit`: an `LDLᵀ` factor) in compressed
+    /// columns, made in `values`' own memory: each column's entries move down over the
+    /// entries dropped before them (the diagonal and a supernode's upper triangle), so no
+    /// second copy of the factor exists at any time (10.5M vertices: 7.6 GB saved at the
+    /// peak). See [`Self::split_for`] for the solves of narrow blocks.
+    pub(crate) fn new(symbolic: &SymbolicCholesky<usize>, values: Vec<f64>, unit: bool) -> Self {
         let n = symbolic.nrows();
         let fwd: Vec<u32> = match symbolic.perm() {
             Some(p) => p.arrays().0.iter().map(|&i| i as u32).collect(),
             None => (0..n as u32).collect(),
         };
+        let mut vals = values;
         let mut col_ptr = Vec::with_capacity(n + 1);
-        let mut rows = Vec::new();
-        let mut vals = Vec::new();
+        let mut rows = SharedRows::with_columns(n);
         let mut diag = Vec::with_capacity(n);
         col_ptr.push(0);
+        // The next entry written; never past the next one read.
+        let mut w = 0;
         match symbolic.raw() {
             SymbolicCholeskyRaw::Simplicial(s) => {
                 // Each column starts with its diagonal entry.
                 let (cp, ri) = (s.col_ptr(), s.row_idx());
-                rows.reserve(values.len().saturating_sub(n));
-                vals.reserve(values.len().saturating_sub(n));
                 for j in 0..n {
-                    diag.push(values[cp[j]]);
+                    diag.push(vals[cp[j]]);
+                    rows.push_column(ri[cp[j] + 1..cp[j + 1]].iter().map(|&r| r as u32));
                     for p in cp[j] + 1..cp[j + 1] {
-                        rows.push(ri[p] as u32);
-                        vals.push(values[p]);
+                        vals[w] = vals[p];
+                        w += 1;
                     }
-                    col_ptr.push(rows.len());
+                    col_ptr.push(w);
                 }
             }
             SymbolicCholeskyRaw::Supernodal(s) => {
                 // A supernode is a dense column-major block: its own columns' rows first
-                // (lower triangle valid), then the rows of its pattern. The blocks hold at
-                // least the factor's entries (growing 150 MB by doubling copied them).
+                // (lower triangle valid), then the rows of its pattern. Its column j's rows
+                // are the supernode's rows after j's own: one list serves them all.
                 let (begin, end, val_ptr) =
                     (s.supernode_begin(), s.supernode_end(), s.col_ptr_for_val());
-                rows.reserve(values.len().saturating_sub(n));
-                vals.reserve(values.len().saturating_sub(n));
                 for q in 0..s.n_supernodes() {
                     let cols = end[q] - begin[q];
                     let pattern = s.supernode(q).pattern();
                     let height = cols + pattern.len();
+                    let first = rows.push_supernode(
+                        (begin[q]..end[q])
+                            .map(|r| r as u32)
+                            .chain(pattern.iter().map(|&r| r as u32)),
+                    );
                     for j in 0..cols {
-                        let col = &values[val_ptr[q] + j * height..val_ptr[q] + (j + 1) * height];
-                        diag.push(col[j]);
-                        for (i, &v) in col.iter().enumerate().take(cols).skip(j + 1) {
-                            rows.push((begin[q] + i) as u32);
-                            vals.push(v);
+                        let col = val_ptr[q] + j * height;
+                        diag.push(vals[col + j]);
+                        rows.share_column(first + j + 1, height - j - 1);
+                        for p in col + j + 1..col + height {
+                            vals[w] = vals[p];
+                            w += 1;
                         }
-                        for (&r, &v) in pattern.iter().zip(&col[cols..]) {
-                            rows.push(r as u32);
-                            vals.push(v);
-                        }
-                        col_ptr.push(rows.len());
+                        col_ptr.push(w);
                     }
                 }
             }
         }
+        vals.truncate(w);
+        // Large blocks are mapped (M_MMAP_THRESHOLD): the shrink is an mremap, not a copy.
+        vals.shrink_to_fit();
+        let (rows, row_start) = rows.finish();
         ColumnFactor {
             inv: inverse(&fwd),
             fwd,
             top_from: col_ptr[1..].to_vec(),
             col_ptr,
             rows,
+            row_start,
             vals,
             diag,
             unit,
@@ -187,11 +261,18 @@ impl ColumnFactor {
         }
     }
 
+    /// Column j's rows (sorted; shared with the columns it shares them with).
+    #[inline(always)]
+    fn rows_of(&self, j: usize) -> &[u32] {
+        let s = self.row_start[j];
+        &self.rows[s..s + self.col_ptr[j + 1] - self.col_ptr[j]]
+    }
+
     /// The factor with its tree split into subtrees for `threads` threads where that pays
     /// (1: not split). The split makes a renumbered copy of the factor (for a moment both
     /// exist; 7.5 ms on PSB 161's 0.5 M entries, 0.14 s on a 13 M-entry factor), so only
     /// solvers whose blocks are too narrow for a group of 8 columns per thread ask for it,
-    /// after faer's own copy is gone (2.62M vertices: a peak of 3 copies, 6.8 GB, otherwise).
+    /// and only where the copy fits beside the factor ([`super::machine::plan_band_memory`]).
     pub(crate) fn split_for(self, threads: usize) -> Self {
         match self.subtree_split(threads) {
             Some(bin) => self.renumbered(&bin, threads),
@@ -202,10 +283,7 @@ impl ColumnFactor {
     /// The elimination tree's parents: a column's first off-diagonal row.
     fn parents(&self) -> Vec<u32> {
         (0..self.nrows())
-            .map(|j| {
-                let r = &self.rows[self.col_ptr[j]..self.col_ptr[j + 1]];
-                r.iter().copied().min().unwrap_or(NONE)
-            })
+            .map(|j| self.rows_of(j).iter().copied().min().unwrap_or(NONE))
             .collect()
     }
 
@@ -315,13 +393,14 @@ impl ColumnFactor {
         }
         let mut col_ptr = Vec::with_capacity(n + 1);
         let mut top_from = Vec::with_capacity(n);
-        let mut rows = Vec::with_capacity(self.rows.len());
+        let mut rows = SharedRows::with_columns(n);
         let mut vals = Vec::with_capacity(self.vals.len());
+        let mut column: Vec<u32> = Vec::new();
         col_ptr.push(0);
         for (new, &old) in old_of_new.iter().enumerate() {
             let (lo, hi) = (self.col_ptr[old as usize], self.col_ptr[old as usize + 1]);
             let entries = || {
-                self.rows[lo..hi]
+                self.rows_of(old as usize)
                     .iter()
                     .zip(&self.vals[lo..hi])
                     .map(|(&r, &v)| (new_of_old[r as usize], v))
@@ -329,23 +408,26 @@ impl ColumnFactor {
             // The renumbering keeps the order within a subtree and within the top, so the
             // subtree's rows, then the top's, are the column sorted.
             let own = |e: &(u32, f64)| (e.0 as usize) < top_start;
+            column.clear();
             for (r, v) in entries().filter(own) {
-                rows.push(r);
+                column.push(r);
                 vals.push(v);
             }
             // A column of the top sweeps all its rows (the top's) as its own.
             top_from.push(if new < top_start {
-                rows.len()
+                vals.len()
             } else {
                 col_ptr[new] + (hi - lo)
             });
             for (r, v) in entries().filter(|e| !own(e)) {
-                rows.push(r);
+                column.push(r);
                 vals.push(v);
             }
-            debug_assert!(rows[col_ptr[new]..].is_sorted());
-            col_ptr.push(rows.len());
+            debug_assert!(column.is_sorted());
+            rows.push_or_share(&column);
+            col_ptr.push(vals.len());
         }
+        let (rows, row_start) = rows.finish();
         let fwd: Vec<u32> = old_of_new.iter().map(|&o| self.fwd[o as usize]).collect();
         ColumnFactor {
             inv: inverse(&fwd),
@@ -353,6 +435,7 @@ impl ColumnFactor {
             col_ptr,
             top_from,
             rows,
+            row_start,
             vals,
             diag: old_of_new.iter().map(|&o| self.diag[o as usize]).collect(),
             unit: self.unit,
@@ -668,13 +751,14 @@ impl ColumnFactor {
                 own[j - own_start] = yj;
             }
             let (lo, mid, hi) = (self.col_ptr[j], self.top_from[j], self.col_ptr[j + 1]);
-            for (&i, &l) in self.rows[lo..mid].iter().zip(&self.vals[lo..mid]) {
+            let (own_rows, top_rows) = self.rows_of(j).split_at(mid - lo);
+            for (&i, &l) in own_rows.iter().zip(&self.vals[lo..mid]) {
                 let yi = &mut own[i as usize - own_start];
                 for c in 0..W {
                     yi[c] = fnmadd::<FUSED>(l, yj[c], yi[c]);
                 }
             }
-            for (&i, &l) in self.rows[mid..hi].iter().zip(&self.vals[mid..hi]) {
+            for (&i, &l) in top_rows.iter().zip(&self.vals[mid..hi]) {
                 let yi = &mut top[i as usize - top_start];
                 for c in 0..W {
                     yi[c] = fnmadd::<FUSED>(l, yj[c], yi[c]);
@@ -698,8 +782,9 @@ impl ColumnFactor {
             // one's latency.
             let (mut s, mut t) = (own[j - own_start], [0.0f64; W]);
             let (lo, mid, hi) = (self.col_ptr[j], self.top_from[j], self.col_ptr[j + 1]);
+            let (own_rows, top_rows) = self.rows_of(j).split_at(mid - lo);
             gather::<W, FUSED>(
-                &self.rows[lo..mid],
+                own_rows,
                 &self.vals[lo..mid],
                 own,
                 own_start,
@@ -707,7 +792,7 @@ impl ColumnFactor {
                 &mut t,
             );
             gather::<W, FUSED>(
-                &self.rows[mid..hi],
+                top_rows,
                 &self.vals[mid..hi],
                 top,
                 top_start,
@@ -733,7 +818,7 @@ impl ColumnFactor {
         let top_start = self.top_start();
         for j in 0..self.nrows() {
             let (lo, mid, hi) = (self.col_ptr[j], self.top_from[j], self.col_ptr[j + 1]);
-            let rows = &self.rows[lo..hi];
+            let rows = self.rows_of(j);
             assert!(
                 rows.is_sorted() && rows.iter().all(|&r| r as usize > j),
                 "column {j}"
@@ -742,11 +827,11 @@ impl ColumnFactor {
                 let t = self.bounds.partition_point(|&b| b <= j) - 1;
                 let own = self.bounds[t]..self.bounds[t + 1];
                 assert!(
-                    self.rows[lo..mid]
+                    rows[..mid - lo]
                         .iter()
                         .all(|&r| own.contains(&(r as usize)))
                 );
-                assert!(self.rows[mid..hi].iter().all(|&r| r as usize >= top_start));
+                assert!(rows[mid - lo..].iter().all(|&r| r as usize >= top_start));
             } else {
                 assert_eq!(mid, hi, "column {j} of the top");
             }
