@@ -23,50 +23,82 @@ pub(crate) fn check_solve_memory(n: usize, k: usize, dense: bool, columns: usize
     } else {
         8.0 * n as f64 * columns as f64
     };
-    check_memory(bytes, &format!("k = {k} on {n} vertices"), |_| {
-        FEWER_PAIRS.into()
-    })
+    check_memory(bytes, &format!("k = {k} on {n} vertices"), FEWER_PAIRS)
 }
 
 /// What to do when the pairs' own memory is what does not fit.
 const FEWER_PAIRS: &str = "ask for fewer eigenpairs (for the ADF: a larger t)";
 
-/// [`check_memory`] for a band solve before its factor is made, from the symbolic factor's
-/// `factor_entries`: the factorisation holds faer's values beside the solver's copy of them
-/// and then the copy beside its subtree-split renumbering (25 bytes an entry, measured), the
-/// Lanczos phase the copy and the symbolic factor (14) beside `columns` vectors of n (the
-/// 2.62M sphere: 4.7 and 7.6 GB estimated beside the mesh, 4.7 and 7.2 GB measured). A
-/// request past the memory there is then refused in seconds, not killed during the
-/// factorisation.
-pub(crate) fn check_band_memory(
+/// Bytes per factor entry (faer's count, `len_val`) while factorising: faer's values (8),
+/// the assembled `L + σM`, the solver's row lists and faer's workspace
+/// ([`super::trisolve::ColumnFactor::new`] compacts the values in their own memory).
+const FACTORISING_BYTES_PER_ENTRY: f64 = 10.5;
+
+/// Bytes per factor entry once factorised: the solver's values (8 per entry it keeps, 86%
+/// of faer's on spheres: the upper triangles of supernodes go), its shared rows (0.2), its
+/// per-column arrays and faer's symbolic factor (kept for later shifts).
+const FACTOR_BYTES_PER_ENTRY: f64 = 8.5;
+
+/// Bytes per factor entry of the factor's renumbered copy for narrow blocks, made beside it
+/// ([`super::trisolve::ColumnFactor::split_for`]).
+const SPLIT_COPY_BYTES_PER_ENTRY: f64 = 8.5;
+
+/// How a band solve fits the memory here ([`plan_band_memory`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct BandPlan {
+    /// Columns of n values for the basis and its scratch.
+    pub columns: usize,
+    /// Whether the factor's renumbered copy for narrow blocks fits beside it.
+    pub split: bool,
+}
+
+/// Sizes a band solve from `available` bytes (None: unknown, no limit) and the symbolic
+/// factor's `factor_entries` (None: the factor is made, its memory no longer available):
+/// the factorisation's peak, then the factor beside `wanted` columns of n values (the basis
+/// and its blocks), or as many as fit down to `least`. A request past the memory here is
+/// refused in seconds, not killed during the factorisation.
+pub(crate) fn plan_band_memory(
+    available: Option<f64>,
     n: usize,
     k: usize,
-    factor_entries: usize,
-    columns: usize,
-) -> Result<()> {
-    let factor = factor_entries as f64;
-    let factorising = 25.0 * factor;
-    let bytes = factorising.max(14.0 * factor + 8.0 * n as f64 * columns as f64);
-    check_memory(
-        bytes,
-        &format!("k = {k} on {n} vertices (its factor included)"),
-        |available| {
-            if factorising > available {
-                format!(
-                    "the factorisation alone needs about {:.1} GB ({:.0} M factor entries): \
-                     use a machine with more memory or a coarser mesh",
-                    factorising / 1e9,
-                    factor / 1e6
-                )
-            } else {
-                FEWER_PAIRS.into()
-            }
-        },
-    )
+    factor_entries: Option<usize>,
+    wanted: usize,
+    least: usize,
+) -> Result<BandPlan> {
+    let factor = factor_entries.unwrap_or(0) as f64;
+    let column = 8.0 * n as f64;
+    let factorising = FACTORISING_BYTES_PER_ENTRY * factor;
+    let factorised = FACTOR_BYTES_PER_ENTRY * factor;
+    let split_copy = SPLIT_COPY_BYTES_PER_ENTRY * factor;
+    let Some(available) = available else {
+        return Ok(BandPlan {
+            columns: wanted,
+            split: true,
+        });
+    };
+    let what = format!("k = {k} on {n} vertices (its factor included)");
+    if factorising > available {
+        let hint = format!(
+            "the factorisation alone needs about {:.1} GB ({:.0} M factor entries): \
+             use a machine with more memory or a coarser mesh",
+            factorising / 1e9,
+            factor / 1e6
+        );
+        return Err(out_of_memory(factorising, &what, available, &hint));
+    }
+    let fit = ((available - factorised) / column).floor().max(0.0) as usize;
+    if fit < least {
+        let least_bytes = factorised + column * least as f64;
+        return Err(out_of_memory(least_bytes, &what, available, FEWER_PAIRS));
+    }
+    Ok(BandPlan {
+        columns: wanted.min(fit),
+        split: factor_entries.is_some() && factorised + split_copy <= available,
+    })
 }
 
 /// Linux's `MemAvailable` in bytes (None elsewhere).
-fn available_bytes() -> Option<f64> {
+pub(crate) fn available_bytes() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/meminfo").ok()?;
     let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
     Some(line.split_whitespace().nth(1)?.parse::<f64>().ok()? * 1024.0)
@@ -75,17 +107,20 @@ fn available_bytes() -> Option<f64> {
 /// Refuses a solve whose working set (`bytes`, estimated) exceeds the memory this machine
 /// has available (Linux `MemAvailable`; unchecked elsewhere), before anything is allocated:
 /// an allocation that large would abort the process instead of giving an error. `hint`
-/// says what to do instead, given the bytes available.
-fn check_memory(bytes: f64, what: &str, hint: impl FnOnce(f64) -> String) -> Result<()> {
+/// says what to do instead.
+fn check_memory(bytes: f64, what: &str, hint: &str) -> Result<()> {
     match available_bytes() {
-        Some(available) if bytes > available => Err(Error::OutOfMemory(format!(
-            "{what} needs about {:.1} GB of memory but {:.1} GB are available; {}",
-            bytes / 1e9,
-            available / 1e9,
-            hint(available)
-        ))),
+        Some(available) if bytes > available => Err(out_of_memory(bytes, what, available, hint)),
         _ => Ok(()),
     }
+}
+
+fn out_of_memory(bytes: f64, what: &str, available: f64, hint: &str) -> Error {
+    Error::OutOfMemory(format!(
+        "{what} needs about {:.1} GB of memory but {:.1} GB are available; {hint}",
+        bytes / 1e9,
+        available / 1e9,
+    ))
 }
 
 /// The cores available to this process: the default thread count (`--threads 0`), or the
@@ -243,17 +278,66 @@ mod tests {
     #[test]
     #[cfg(target_os = "linux")]
     fn a_band_solve_is_refused_for_its_factor_before_factorising() {
-        let err = check_band_memory(1000, 10, 1_000_000_000_000, 40).unwrap_err();
+        let here = available_bytes();
+        let err = plan_band_memory(here, 1000, 10, Some(1_000_000_000_000), 40, 40).unwrap_err();
         let msg = err.to_string();
+        let gb = FACTORISING_BYTES_PER_ENTRY * 1e12 / 1e9;
         assert!(
             matches!(err, Error::OutOfMemory(_))
                 && msg.contains("its factor included")
-                && msg.contains("the factorisation alone needs about 25000.0 GB"),
+                && msg.contains(&format!("the factorisation alone needs about {gb:.1} GB")),
             "{msg}"
         );
         // Where the factor fits but the basis does not, fewer pairs is the advice.
-        let err = check_band_memory(1_000_000_000, 10, 1000, 1000).unwrap_err();
+        let err = plan_band_memory(here, 1_000_000_000, 10, Some(1000), 1000, 1000).unwrap_err();
         assert!(err.to_string().contains(FEWER_PAIRS), "{err}");
-        check_band_memory(1000, 10, 10_000, 40).unwrap();
+        let plan = plan_band_memory(here, 1000, 10, Some(10_000), 40, 40).unwrap();
+        assert_eq!(plan.columns, 40);
+    }
+
+    /// A factor of 500 M entries on 10⁶ vertices, with the memory to factorise it and room
+    /// for 400 columns beside it but not for the split copy: a basis wanting more gets those
+    /// 400 (and no split), one whose least does not fit is refused, one that fits whole gets
+    /// all it wants and the split where that fits too; once the factor is made (its memory
+    /// gone from what is available) the columns are what is left.
+    #[test]
+    fn a_band_basis_shrinks_to_the_memory_beside_its_factor() {
+        let (n, entries) = (1_000_000usize, 500_000_000usize);
+        let (column, e) = (8.0 * n as f64, entries as f64);
+        let factorised = FACTOR_BYTES_PER_ENTRY * e;
+        let bytes = factorised + 400.0 * column;
+        assert!(FACTORISING_BYTES_PER_ENTRY * e < bytes);
+        let room = Some(bytes);
+        assert!(400.0 * column < SPLIT_COPY_BYTES_PER_ENTRY * e);
+        let plan = plan_band_memory(room, n, 100, Some(entries), 1000, 200).unwrap();
+        assert_eq!(
+            plan,
+            BandPlan {
+                columns: 400,
+                split: false
+            }
+        );
+        let err = plan_band_memory(room, n, 100, Some(entries), 1000, 401).unwrap_err();
+        assert!(err.to_string().contains(FEWER_PAIRS), "{err}");
+        let plan = plan_band_memory(room, n, 100, Some(entries / 100), 300, 200).unwrap();
+        assert_eq!(
+            plan,
+            BandPlan {
+                columns: 300,
+                split: true
+            }
+        );
+        let err = plan_band_memory(Some(factorised), n, 100, Some(entries), 300, 200).unwrap_err();
+        assert!(err.to_string().contains("the factorisation alone"), "{err}");
+        let plan = plan_band_memory(Some(400.0 * column), n, 100, None, 1000, 200).unwrap();
+        assert_eq!(plan.columns, 400);
+        let plan = plan_band_memory(None, n, 100, Some(entries * 100), 300, 200).unwrap();
+        assert_eq!(
+            plan,
+            BandPlan {
+                columns: 300,
+                split: true
+            }
+        );
     }
 }

@@ -13,7 +13,8 @@ mod polish;
 use super::base::columns::{mass_apply, restart_in_place, sort_pairs_in_place};
 use super::base::dense::{self, DENSE_MAX_VERTICES, use_dense};
 use super::base::machine::{
-    available_cores, check_band_memory, check_solve_memory, parallelism, split_columns,
+    available_bytes, available_cores, check_solve_memory, parallelism, plan_band_memory,
+    split_columns,
 };
 use super::base::ortho::BlockOrtho;
 use super::base::random::SplitMix64;
@@ -59,6 +60,14 @@ pub struct ShiftInvertLanczos<'a> {
     /// The threads the factor's elimination tree was split for (its solves of narrow blocks
     /// need the split to use every thread).
     factor_split: usize,
+    /// The factor's renumbered copy for a split fits beside it (else a memory-bound solve
+    /// takes the usual blocks on an unsplit factor).
+    split_fits: bool,
+    /// The most workspace columns the memory here holds beside the factor (None: no cap),
+    /// for a memory-bound solve's basis ([`Self::plan_band`]).
+    basis_cap: Option<usize>,
+    /// The bytes of memory available, where a test sets them (None: the machine's).
+    memory_for_tests: Option<f64>,
 }
 
 impl<'a> ShiftInvertLanczos<'a> {
@@ -82,6 +91,9 @@ impl<'a> ShiftInvertLanczos<'a> {
             memory_bound: false,
             memory_bound_bytes: MEMORY_BOUND_BASIS_BYTES,
             factor_split: 0,
+            split_fits: true,
+            basis_cap: None,
+            memory_for_tests: None,
         })
     }
 
@@ -110,6 +122,9 @@ impl<'a> ShiftInvertLanczos<'a> {
             memory_bound: false,
             memory_bound_bytes: MEMORY_BOUND_BASIS_BYTES,
             factor_split: 0,
+            split_fits: true,
+            basis_cap: None,
+            memory_for_tests: None,
         };
         this.ensure_factor_shown(progress)?;
         Ok(this)
@@ -166,7 +181,7 @@ impl<'a> ShiftInvertLanczos<'a> {
             self.symbolic()?;
             // Blocks too narrow for 8 columns on every thread are swept subtree by subtree.
             let threads = self.solve_threads();
-            let split_for = if self.block_size().div_ceil(8) < threads {
+            let split_for = if self.block_size().div_ceil(8) < threads && self.split_fits {
                 threads
             } else {
                 1
@@ -298,9 +313,12 @@ impl<'a> ShiftInvertLanczos<'a> {
     /// factor was split for them (it is when made for this solve).
     fn block_size(&self) -> usize {
         let b = self.options.block_size.clamp(1, 256);
-        let narrow_split = self.factor.is_none()
-            || self.factor_split >= self.solve_threads()
-            || MEMORY_BOUND_BLOCK.div_ceil(8) >= self.solve_threads();
+        let threads = self.solve_threads();
+        let split = match self.factor {
+            None => self.split_fits,
+            Some(_) => self.factor_split >= threads,
+        };
+        let narrow_split = split || MEMORY_BOUND_BLOCK.div_ceil(8) >= threads;
         match (&self.filter, &self.symbolic) {
             (Some(_), Some(s)) if s.len_val() <= FILTER_SMALL_BLOCK_FACTOR => b.min(FILTER_BLOCK),
             _ if self.memory_bound && narrow_split => b.min(MEMORY_BOUND_BLOCK),
@@ -326,12 +344,39 @@ impl<'a> ShiftInvertLanczos<'a> {
 
     fn plan_band_sized(&mut self, k: usize, sized_for: usize) -> Result<()> {
         self.memory_bound = self.memory_bound_for(k, sized_for);
-        if self.factor.is_none() && !self.solved_densely() {
-            let entries = self.symbolic()?.len_val();
-            let columns = self.band_workspace_columns(k, sized_for) + 4 * self.block_size();
-            check_band_memory(self.op.n(), k, entries, columns)?;
+        self.basis_cap = None;
+        if self.solved_densely() {
+            return Ok(());
+        }
+        // Before the factorisation, its peak and the factor itself count; after it, what
+        // is left is for the basis.
+        let entries = match self.factor {
+            None => Some(self.symbolic()?.len_val()),
+            Some(_) => None,
+        };
+        let (n, available) = (self.op.n(), self.available_memory());
+        if entries.is_some() {
+            // The split first: the block size depends on it, the columns on the block.
+            self.split_fits = plan_band_memory(available, n, k, entries, 0, 0)?.split;
+        }
+        let extra = self.scratch_columns();
+        let wanted = self.band_workspace_columns(k, sized_for) + extra;
+        // A memory-bound basis shrinks to what fits, down to k and two blocks.
+        let least = if self.memory_bound {
+            Self::least_columns(k, sized_for, self.block_size()) + extra
+        } else {
+            wanted
+        };
+        let plan = plan_band_memory(available, n, k, entries, wanted, least)?;
+        if plan.columns < wanted {
+            self.basis_cap = Some(plan.columns - extra);
         }
         Ok(())
+    }
+
+    /// The memory a solve may take: what this machine has available (tests set less).
+    fn available_memory(&self) -> Option<f64> {
+        self.memory_for_tests.or_else(available_bytes)
     }
 
     /// Makes every band solve memory-bound (for tests on small meshes).
@@ -341,9 +386,30 @@ impl<'a> ShiftInvertLanczos<'a> {
     }
 
     /// [`Self::workspace_columns`] for this solver: a basis of 2k where memory-bound.
+    /// A memory-bound basis is at most what [`Self::plan_band`] found room for.
     fn band_workspace_columns(&self, k: usize, sized_for: usize) -> usize {
         let ratio = if self.memory_bound { 2 } else { 3 };
-        Self::workspace_columns_at(ratio, k, sized_for, self.block_size())
+        let b = self.block_size();
+        let columns = Self::workspace_columns_at(ratio, k, sized_for, b);
+        match self.basis_cap {
+            Some(cap) if self.memory_bound => columns
+                .min(cap / b * b)
+                .max(Self::least_columns(k, sized_for, b)),
+            _ => columns,
+        }
+    }
+
+    /// Columns of n values a band solve takes beside its workspace: [`SCRATCH_BLOCKS`]
+    /// blocks, and a filter's two previous terms.
+    fn scratch_columns(&self) -> usize {
+        let filter_terms = if self.filter.is_some() { 2 } else { 0 };
+        (SCRATCH_BLOCKS + filter_terms) * self.block_size()
+    }
+
+    /// The smallest workspace of a memory-bound solve: a basis of k and two blocks (each
+    /// restart then keeps k and a few more and adds two blocks) and the next block.
+    fn least_columns(k: usize, sized_for: usize, b: usize) -> usize {
+        (sized_for.max(k) + 2 * b).div_ceil(b) * b + b
     }
 
     fn solve_threads(&self) -> usize {
@@ -468,7 +534,7 @@ impl ShiftInvertLanczos<'_> {
         let columns = self.band_workspace_columns(k, sized_for);
         let dense = self.factor.is_none() || use_dense(n, columns);
         // Iterative: the Krylov basis and its blocks (and a filter's two).
-        check_solve_memory(n, k, dense, columns + 4 * self.block_size())?;
+        check_solve_memory(n, k, dense, columns + self.scratch_columns())?;
         if dense {
             return self.solve_densely(k).map(Some);
         }
@@ -806,6 +872,11 @@ const MEMORY_BOUND_BASIS_BYTES: f64 = 2.0 * (1u64 << 30) as f64;
 /// The widest block of a memory-bound solve.
 const MEMORY_BOUND_BLOCK: usize = 8;
 
+/// Blocks of scratch a band solve's plan counts beside its basis: the block being
+/// orthogonalised, the solves' interleaved buffers (one block's worth), and a block's worth
+/// for the checks' per-thread vectors.
+const SCRATCH_BLOCKS: usize = 3;
+
 /// The coordinates a band solve's basis is kept in ([`ShiftInvertLanczos::frame`]).
 struct Frame<'m> {
     /// The mass in those coordinates (the operator's own in the mesh's).
@@ -921,7 +992,8 @@ pub(super) mod tests {
 
     /// A memory-bound band solve (its threshold lowered to make the 10k sphere one) takes
     /// a basis of 2k in blocks of 8 and returns the usual solve's pairs: eigenvalues to
-    /// 1e-10, residuals within the tolerance, M-orthonormal to 1e-10.
+    /// 1e-10, residuals within the tolerance, M-orthonormal to 1e-10; with the memory for
+    /// only k + 2 blocks it takes that basis and finds the same pairs, with less it refuses.
     #[test]
     fn a_memory_bound_band_solve_matches_the_usual_one() {
         let op = sphere_10k();
@@ -942,6 +1014,22 @@ pub(super) mod tests {
         assert_same_values(&bound.values, &usual.values);
         let e = orthonormality_error(&op, bound.vectors.as_ref());
         assert!(e <= 1e-10, "ΦᵀMΦ − I up to {e:e}");
+        // The memory for only the least basis (k and two blocks, as on 10M vertices in
+        // 24 GB): the same pairs, in more restarts.
+        let b = solver.block_size();
+        let least = ShiftInvertLanczos::least_columns(k, k, b) + solver.scratch_columns();
+        solver.memory_for_tests = Some(8.0 * op.n() as f64 * least as f64);
+        let least_bound = solver.solve_band(k, &hidden).unwrap();
+        assert_eq!(least_bound.stats.basis_size, (k + 2 * b).div_ceil(b) * b);
+        assert!(least_bound.stats.iterations > bound.stats.iterations);
+        assert!(least_bound.max_residual() <= 1e-8);
+        assert_same_values(&least_bound.values, &usual.values);
+        let e = orthonormality_error(&op, least_bound.vectors.as_ref());
+        assert!(e <= 1e-10, "ΦᵀMΦ − I up to {e:e} (least basis)");
+        // Less than that is refused, with the advice to ask for fewer pairs.
+        solver.memory_for_tests = Some(8.0 * op.n() as f64 * (least - 1) as f64);
+        let err = solver.solve_band(k, &hidden).unwrap_err();
+        assert!(matches!(err, Error::OutOfMemory(_)), "{err}");
     }
 
     /// A window whose edge lies below λ_k holds fewer than k eigenvalues: the filtered solve

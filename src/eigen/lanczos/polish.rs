@@ -59,21 +59,42 @@ impl ShiftInvertLanczos<'_> {
         values: Vec<f64>,
         residuals: Vec<f64>,
     ) -> (Vec<f64>, Vec<f64>) {
-        let (y, rest) = v.split_at_col_mut(k);
-        let need = rough.len() + self.block_size().min(k).max(residual_scratch_columns(k));
-        if rest.ncols() >= need {
-            self.polish_with(y, rough, rest, values, residuals)
+        let (mut y, mut rest) = v.split_at_col_mut(k);
+        let scratch = self.block_size().min(k).max(residual_scratch_columns(k));
+        if rest.ncols() >= rough.len() + scratch {
+            self.polish_with(y, rough, rough, rest, values, residuals)
+        } else if rest.ncols() > scratch {
+            // A basis sized to the memory left (10M vertices): the rough pairs a chunk at a
+            // time, each made M-orthogonal to the pairs refined before it as to the good
+            // ones (never to the rough ones still to come).
+            let chunk = rest.ncols() - scratch;
+            let (mut values, mut residuals) = (values, residuals);
+            for c0 in (0..rough.len()).step_by(chunk) {
+                let part = &rough[c0..(c0 + chunk).min(rough.len())];
+                (values, residuals) = self.polish_with(
+                    y.rb_mut(),
+                    part,
+                    &rough[c0..],
+                    rest.rb_mut(),
+                    values,
+                    residuals,
+                );
+            }
+            (values, residuals)
         } else {
             // A slice's smaller basis: scratch of its own.
-            let mut own = Mat::<f64>::zeros(y.nrows(), need);
-            self.polish_with(y, rough, own.as_mut(), values, residuals)
+            let mut own = Mat::<f64>::zeros(y.nrows(), rough.len() + scratch);
+            self.polish_with(y, rough, rough, own.as_mut(), values, residuals)
         }
     }
 
+    /// [`Self::polish`] of the columns `rough` in `scratch`, made M-orthogonal to every
+    /// column of y but those of `unrefined` (`rough` and the rough ones still to come).
     fn polish_with(
         &self,
         mut y: MatMut<'_, f64>,
         rough: &[usize],
+        unrefined: &[usize],
         scratch: MatMut<'_, f64>,
         mut values: Vec<f64>,
         mut residuals: Vec<f64>,
@@ -117,13 +138,13 @@ impl ShiftInvertLanczos<'_> {
                 xc.rb_mut().col_mut(j).iter_mut().for_each(|v| *v /= norm);
             }
         }
-        if r < k {
+        if unrefined.len() < k {
             // x ← x − Y_kept (Y_keptᵀ M x), twice: one pass leaves the overlap at about ε
-            // times its size before. The rough columns' rows of the coefficients are zeroed,
-            // so the fused sweeps run over all of Y without gathering the kept columns.
+            // times its size before. The unrefined columns' rows of the coefficients are
+            // zeroed, so the fused sweeps run over all of Y without gathering the kept ones.
             let ortho = BlockOrtho::new(&op.mass, self.options.threads);
             let off_rough = |mut c: Mat<f64>| {
-                for &j in rough {
+                for &j in unrefined {
                     c.as_mut().row_mut(j).fill(0.0);
                 }
                 c
@@ -173,7 +194,8 @@ mod tests {
     /// 2.62M vertices) come back within the tolerance, with the eigenvalues of the
     /// converged solve and the whole M-orthonormal, the other columns untouched and the
     /// reported residuals those of a fresh check; with scratch of exactly the minimum beside
-    /// the columns, and with none (the step then takes its own). The residual check in the
+    /// the columns, with room for two rough pairs at a time (the step then refines them in
+    /// two rounds), and with none (the step then takes its own). The residual check in the
     /// scratch gives the same figures as the one with its own.
     #[test]
     fn polishing_the_rough_pairs_alone_restores_them() {
@@ -183,8 +205,10 @@ mod tests {
         let mut solver = default_solver(&op);
         let pairs = solver.solve_band(k, &hidden).unwrap();
         let rough = [3usize, 17, 18, 39];
-        for extra in [solver.block_size().max(residual_scratch_columns(k)), 0] {
-            let mut v = Mat::<f64>::zeros(op.n(), k + rough.len() + extra);
+        let scratch = solver.block_size().max(residual_scratch_columns(k));
+        // Room for all the rough pairs, for two at a time, and for none.
+        for free in [rough.len() + scratch, scratch + 2, rough.len()] {
+            let mut v = Mat::<f64>::zeros(op.n(), k + free);
             v.as_mut().subcols_mut(0, k).copy_from(&pairs.vectors);
             let mut rng = SplitMix64(7);
             for &j in &rough {
