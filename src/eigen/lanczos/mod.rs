@@ -53,7 +53,8 @@ pub struct ShiftInvertLanczos<'a> {
     /// The eigenvalue interval `(lo, hi]` a slice owns (see [`Self::owning`]).
     interval: Option<(f64, f64)>,
     /// The band solve under way is memory-bound ([`Self::memory_bound_for`]): a basis of 2k
-    /// in blocks of at most [`MEMORY_BOUND_BLOCK`].
+    /// (or as many columns as the memory here holds, down to k and two blocks) in blocks of
+    /// at most [`MEMORY_BOUND_BLOCK`].
     memory_bound: bool,
     /// The basis size past which a band solve is memory-bound (tests lower it).
     memory_bound_bytes: f64,
