@@ -97,11 +97,85 @@ pub(crate) fn plan_band_memory(
     })
 }
 
-/// Linux's `MemAvailable` in bytes (None elsewhere).
+/// The memory this process may still take, in bytes: Linux's `MemAvailable`, or less where
+/// the process's control group (a Slurm job's `--mem`, a container's limit) leaves less
+/// (None off Linux). `MemAvailable` counts the whole machine, so a job on a shared node
+/// sized by it alone would be killed by its group's limit instead of refused.
 pub(crate) fn available_bytes() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/meminfo").ok()?;
     let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    Some(line.split_whitespace().nth(1)?.parse::<f64>().ok()? * 1024.0)
+    let machine = line.split_whitespace().nth(1)?.parse::<f64>().ok()? * 1024.0;
+    Some(cgroup_headroom().map_or(machine, |group| machine.min(group)))
+}
+
+/// The least room left under the memory limits of this process's control group and the
+/// groups above it (cgroup v2, else v1), counting reclaimable file cache as free, as
+/// `MemAvailable` does; None where no limit is set or none can be read.
+fn cgroup_headroom() -> Option<f64> {
+    let groups = std::fs::read_to_string("/proc/self/cgroup").ok()?;
+    let (root, path, files) = cgroup_memory_dir(&groups)?;
+    let read = |dir: &std::path::Path, name: &str| std::fs::read_to_string(dir.join(name)).ok();
+    let mut dir = std::path::Path::new(root).join(path.trim_start_matches('/'));
+    let mut least: Option<f64> = None;
+    loop {
+        if let (Some(limit), Some(usage)) = (read(&dir, files.limit), read(&dir, files.usage)) {
+            let stat = read(&dir, "memory.stat").unwrap_or_default();
+            if let Some(room) = headroom(&limit, &usage, &stat, files.inactive_file) {
+                least = Some(least.map_or(room, |l| l.min(room)));
+            }
+        }
+        if dir == std::path::Path::new(root) || !dir.pop() {
+            return least;
+        }
+    }
+}
+
+/// The names of a cgroup version's memory files.
+struct CgroupFiles {
+    limit: &'static str,
+    usage: &'static str,
+    inactive_file: &'static str,
+}
+
+/// From `/proc/self/cgroup`: the memory controller's mount, the group's path under it and
+/// the file names (v1's `memory` line where there is one, else v2's unified `0::` line).
+fn cgroup_memory_dir(groups: &str) -> Option<(&'static str, &str, CgroupFiles)> {
+    for line in groups.lines() {
+        let mut parts = line.splitn(3, ':');
+        let (_, controllers, path) = (parts.next()?, parts.next()?, parts.next()?);
+        if controllers.split(',').any(|c| c == "memory") {
+            let files = CgroupFiles {
+                limit: "memory.limit_in_bytes",
+                usage: "memory.usage_in_bytes",
+                inactive_file: "total_inactive_file",
+            };
+            return Some(("/sys/fs/cgroup/memory", path, files));
+        }
+    }
+    let path = groups.lines().find_map(|l| l.strip_prefix("0::"))?;
+    let files = CgroupFiles {
+        limit: "memory.max",
+        usage: "memory.current",
+        inactive_file: "inactive_file",
+    };
+    Some(("/sys/fs/cgroup", path, files))
+}
+
+/// The room under one group's `limit` given its `usage` and its `memory.stat` (whose
+/// `inactive_file` line is reclaimable cache); None for no limit (`max`, or v1's
+/// near-2⁶³ "unlimited").
+fn headroom(limit: &str, usage: &str, stat: &str, inactive_file: &str) -> Option<f64> {
+    let limit: f64 = limit.trim().parse().ok()?;
+    if limit >= 2f64.powi(62) {
+        return None;
+    }
+    let usage: f64 = usage.trim().parse().ok()?;
+    let reclaimable: f64 = stat
+        .lines()
+        .find_map(|l| l.strip_prefix(inactive_file)?.strip_prefix(' '))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(0.0);
+    Some((limit - usage + reclaimable).max(0.0))
 }
 
 /// Refuses a solve whose working set (`bytes`, estimated) exceeds the memory this machine
@@ -338,6 +412,46 @@ mod tests {
                 columns: 300,
                 split: true
             }
+        );
+    }
+
+    /// A control group's limit caps the memory a solve plans with: v1's and v2's files are
+    /// found from `/proc/self/cgroup`, "no limit" in either spelling is no cap, and the
+    /// inactive file cache counts as free.
+    #[test]
+    fn a_control_groups_limit_is_the_memory_available() {
+        let v1 = "4:memory:/slurm/uid_0/job_7\n0::/\n";
+        let (root, path, files) = cgroup_memory_dir(v1).unwrap();
+        assert_eq!(
+            (root, path, files.limit),
+            (
+                "/sys/fs/cgroup/memory",
+                "/slurm/uid_0/job_7",
+                "memory.limit_in_bytes"
+            )
+        );
+        let v2 = "0::/system.slice/job.scope\n";
+        let (root, path, files) = cgroup_memory_dir(v2).unwrap();
+        assert_eq!(
+            (root, path, files.limit),
+            ("/sys/fs/cgroup", "/system.slice/job.scope", "memory.max")
+        );
+        let stat = "anon 100\ninactive_file 300\nactive_file 50\n";
+        assert_eq!(
+            headroom("1000\n", "600\n", stat, "inactive_file"),
+            Some(700.0)
+        );
+        assert_eq!(headroom("1000", "1200", "", "inactive_file"), Some(0.0));
+        assert_eq!(headroom("max\n", "600", stat, "inactive_file"), None);
+        assert_eq!(
+            headroom("9223372036854771712", "600", stat, "total_inactive_file"),
+            None
+        );
+        // `total_inactive_file` is not read as `inactive_file`'s line, nor the reverse.
+        let v1_stat = "inactive_file 5\ntotal_inactive_file 300\n";
+        assert_eq!(
+            headroom("1000", "600", v1_stat, "total_inactive_file"),
+            Some(700.0)
         );
     }
 }
