@@ -671,6 +671,7 @@ impl<D: BlockDevice> FilteredSubspace<'_, D> {
             iterations,
             operator_applications: t.applications,
             basis_size: m,
+            basis_wanted: 0,
             factor_seconds: 0.0,
             apply_seconds: t.filter,
             orthogonalise_seconds: t.ortho,

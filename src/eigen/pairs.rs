@@ -88,6 +88,10 @@ pub struct SolveStats {
     pub operator_applications: usize,
     /// Largest Krylov basis used.
     pub basis_size: usize,
+    /// The basis the solve would have taken where the memory here held fewer columns
+    /// (`basis_size` is then what fitted; 0: not capped).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub basis_wanted: usize,
     /// Seconds in the factorisation of `L + σM`.
     pub factor_seconds: f64,
     /// Seconds applying the operator (solves and mass products).

@@ -509,6 +509,10 @@ impl ShiftInvertLanczos<'_> {
             },
             shift: self.sigma,
             basis_size: m,
+            basis_wanted: self
+                .uncapped_basis(k, sized_for)
+                .filter(|&w| w > m)
+                .unwrap_or(0),
             factor_seconds: self.factor_seconds,
             factor_nnz: self.factor.as_ref().map_or(0, ShiftedFactor::nnz),
             ..Default::default()

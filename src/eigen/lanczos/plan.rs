@@ -116,6 +116,13 @@ impl ShiftInvertLanczos<'_> {
         }
     }
 
+    /// A memory-capped basis' size without the cap (None: not capped).
+    pub(super) fn uncapped_basis(&self, k: usize, sized_for: usize) -> Option<usize> {
+        let b = self.block_size();
+        (self.memory_bound && self.basis_cap.is_some())
+            .then(|| Self::workspace_columns_at(2, k, sized_for, b) - b)
+    }
+
     /// Columns of n values a band solve takes beside its workspace: [`SCRATCH_BLOCKS`]
     /// blocks, and a filter's two previous terms.
     pub(super) fn scratch_columns(&self) -> usize {
@@ -190,6 +197,8 @@ mod tests {
         solver.memory_for_tests = Some(8.0 * op.n() as f64 * least as f64);
         let least_bound = solver.solve_band(k, &hidden).unwrap();
         assert_eq!(least_bound.stats.basis_size, (k + 2 * b).div_ceil(b) * b);
+        assert_eq!(least_bound.stats.basis_wanted, bound.stats.basis_size);
+        assert_eq!(bound.stats.basis_wanted, 0);
         assert!(least_bound.stats.iterations > bound.stats.iterations);
         assert!(least_bound.max_residual() <= 1e-8);
         assert_same_values(&least_bound.values, &usual.values);
