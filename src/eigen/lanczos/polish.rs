@@ -56,19 +56,17 @@ impl ShiftInvertLanczos<'_> {
         v: MatMut<'_, f64>,
         k: usize,
         rough: &[usize],
-        values: Vec<f64>,
-        residuals: Vec<f64>,
+        mut values: Vec<f64>,
+        mut residuals: Vec<f64>,
     ) -> (Vec<f64>, Vec<f64>) {
         let (mut y, mut rest) = v.split_at_col_mut(k);
         let scratch = self.block_size().min(k).max(residual_scratch_columns(k));
-        if rest.ncols() >= rough.len() + scratch {
-            self.polish_with(y, rough, rough, rest, values, residuals)
-        } else if rest.ncols() > scratch {
-            // A basis sized to the memory left (10M vertices): the rough pairs a chunk at a
-            // time, each made M-orthogonal to the pairs refined before it as to the good
-            // ones (never to the rough ones still to come).
+        if rest.ncols() > scratch {
+            // The rough pairs a chunk of the free columns' width at a time (one chunk unless
+            // the basis was sized to the memory left, as on 10M vertices), each made
+            // M-orthogonal to the pairs refined before it as to the good ones (never to the
+            // rough ones still to come).
             let chunk = rest.ncols() - scratch;
-            let (mut values, mut residuals) = (values, residuals);
             for c0 in (0..rough.len()).step_by(chunk) {
                 let part = &rough[c0..(c0 + chunk).min(rough.len())];
                 (values, residuals) = self.polish_with(
