@@ -236,6 +236,12 @@ impl ShiftedFactor {
         self.column.check_structure()
     }
 
+    /// Columns that continue a supernode (see the trisolve's chunked sweeps).
+    #[cfg(test)]
+    pub(crate) fn columns_continuing_a_supernode(&self) -> usize {
+        self.column.columns_continuing_a_supernode()
+    }
+
     /// `x ← K⁻¹x`, columns split over `threads` (the factor is shared read-only).
     pub(crate) fn solve_in_place(&self, out: MatMut<'_, f64>, threads: usize) {
         self.column.solve_in_place(out, threads, false);

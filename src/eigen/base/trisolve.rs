@@ -91,6 +91,10 @@ pub(crate) struct ColumnFactor {
     scratch: Mutex<Vec<Vec<f64>>>,
 }
 
+/// The most columns of a supernode the sweeps take at once: Q rows of 8 solved values
+/// and the row being updated stay in registers (AVX2's 16).
+const CHUNK: usize = 4;
+
 /// No parent in the elimination tree, or no subtree (the top).
 const NONE: u32 = u32::MAX;
 
@@ -732,9 +736,23 @@ impl ColumnFactor {
         backward_part => backward, backward_avx512, backward_avx2, top: &[[f64; W]]
     }
 
+    /// Column `j + 1` shares column j's rows without the first, which is `j + 1` itself:
+    /// the two are neighbours in a supernode, and a chunk of such columns updates the rows
+    /// below them in one pass ([`Self::forward_chunk`], [`Self::backward_chunk`]).
+    #[inline(always)]
+    fn continues(&self, j: usize) -> bool {
+        self.row_start[j + 1] == self.row_start[j] + 1
+            && self.col_ptr[j + 1] - self.col_ptr[j]
+                == self.col_ptr[j + 2] - self.col_ptr[j + 1] + 1
+            && self.rows[self.row_start[j]] as usize == j + 1
+    }
+
     /// `y ← L⁻¹y` on the columns `cols` (without `D⁻¹`), column-oriented: each solved row
-    /// is scattered into the rows below it. `own` holds the rows of `cols` (and below them,
-    /// up to the top), `top` the top's rows.
+    /// is scattered into the rows below it, by chunks of up to [`CHUNK`] columns of a
+    /// supernode, so each row below is read and written once per chunk rather than once
+    /// per column (a row of 8 values is a cache line; loading and storing it, not the
+    /// multiply-adds, is what a column at a time waited on). `own` holds the rows of
+    /// `cols` (and below them, up to the top), `top` the top's rows.
     #[inline(always)]
     fn forward<const W: usize, const FUSED: bool>(
         &self,
@@ -742,33 +760,71 @@ impl ColumnFactor {
         cols: Range<usize>,
         top: &mut [[f64; W]],
     ) {
-        let (own_start, top_start) = (cols.start, self.top_start());
-        for j in cols {
+        let mut j = cols.start;
+        while j < cols.end {
+            let mut q = 1;
+            while q < CHUNK && j + q < cols.end && self.continues(j + q - 1) {
+                q += 1;
+            }
+            match q {
+                1 => self.forward_chunk::<W, FUSED, 1>(own, j, cols.start, top),
+                2 => self.forward_chunk::<W, FUSED, 2>(own, j, cols.start, top),
+                3 => self.forward_chunk::<W, FUSED, 3>(own, j, cols.start, top),
+                _ => self.forward_chunk::<W, FUSED, 4>(own, j, cols.start, top),
+            }
+            j += q;
+        }
+    }
+
+    /// [`Self::forward`] on the Q columns `j0..j0 + Q` of one supernode: their triangle,
+    /// then the rows below them all (those of the last column), each row once.
+    #[inline(always)]
+    fn forward_chunk<const W: usize, const FUSED: bool, const Q: usize>(
+        &self,
+        own: &mut [[f64; W]],
+        j0: usize,
+        own_start: usize,
+        top: &mut [[f64; W]],
+    ) {
+        let top_start = self.top_start();
+        let mut solved = [[0.0f64; W]; Q];
+        for c in 0..Q {
+            let j = j0 + c;
             let mut yj = own[j - own_start];
             if !self.unit {
                 let d = 1.0 / self.diag[j];
                 yj.iter_mut().for_each(|v| *v *= d);
                 own[j - own_start] = yj;
             }
-            let (lo, mid, hi) = (self.col_ptr[j], self.top_from[j], self.col_ptr[j + 1]);
-            let (own_rows, top_rows) = self.rows_of(j).split_at(mid - lo);
-            for (&i, &l) in own_rows.iter().zip(&self.vals[lo..mid]) {
-                let yi = &mut own[i as usize - own_start];
-                for c in 0..W {
-                    yi[c] = fnmadd::<FUSED>(l, yj[c], yi[c]);
-                }
-            }
-            for (&i, &l) in top_rows.iter().zip(&self.vals[mid..hi]) {
-                let yi = &mut top[i as usize - top_start];
-                for c in 0..W {
-                    yi[c] = fnmadd::<FUSED>(l, yj[c], yi[c]);
+            solved[c] = yj;
+            // Column j's first rows are the chunk's next columns.
+            let lo = self.col_ptr[j];
+            for (e, &l) in self.vals[lo..lo + Q - 1 - c].iter().enumerate() {
+                let yi = &mut own[j + 1 + e - own_start];
+                for w in 0..W {
+                    yi[w] = fnmadd::<FUSED>(l, yj[w], yi[w]);
                 }
             }
         }
+        let last = j0 + Q - 1;
+        let (lo, mid, hi) = (
+            self.col_ptr[last],
+            self.top_from[last],
+            self.col_ptr[last + 1],
+        );
+        let (own_rows, top_rows) = self.rows_of(last).split_at(mid - lo);
+        // Column c's entries in those rows start Q − 1 − c entries into it.
+        let starts: [usize; Q] = std::array::from_fn(|c| self.col_ptr[j0 + c] + Q - 1 - c);
+        let m = hi - lo;
+        let values: [&[f64]; Q] = std::array::from_fn(|c| &self.vals[starts[c]..starts[c] + m]);
+        let skip = own_rows.len();
+        scatter_rows::<W, FUSED, Q>(own_rows, &values, 0, &solved, own, own_start);
+        scatter_rows::<W, FUSED, Q>(top_rows, &values, skip, &solved, top, top_start);
     }
 
     /// `y ← L⁻ᵀy` on the columns `cols`, row-oriented on Lᵀ: each row gathers the solved rows
-    /// below it, from `own` (the rows of `cols` and below, up to the top) and `top`.
+    /// below it, from `own` (the rows of `cols` and below, up to the top) and `top`; the
+    /// columns of a supernode by chunks, as in [`Self::forward`].
     #[inline(always)]
     fn backward<const W: usize, const FUSED: bool>(
         &self,
@@ -776,31 +832,103 @@ impl ColumnFactor {
         cols: Range<usize>,
         top: &[[f64; W]],
     ) {
-        let (own_start, top_start) = (cols.start, self.top_start());
-        for j in cols.rev() {
-            // Two partial sums: one chain of dependent multiply-adds would wait on each
-            // one's latency.
-            let (mut s, mut t) = (own[j - own_start], [0.0f64; W]);
-            let (lo, mid, hi) = (self.col_ptr[j], self.top_from[j], self.col_ptr[j + 1]);
-            let (own_rows, top_rows) = self.rows_of(j).split_at(mid - lo);
-            gather::<W, FUSED>(
-                own_rows,
-                &self.vals[lo..mid],
-                own,
-                own_start,
-                &mut s,
-                &mut t,
-            );
-            gather::<W, FUSED>(
-                top_rows,
-                &self.vals[mid..hi],
-                top,
-                top_start,
-                &mut s,
-                &mut t,
-            );
-            for c in 0..W {
-                s[c] += t[c];
+        let mut end = cols.end;
+        while end > cols.start {
+            let mut q = 1;
+            while q < CHUNK && end - q > cols.start && self.continues(end - q - 1) {
+                q += 1;
+            }
+            let j0 = end - q;
+            match q {
+                1 => self.backward_column::<W, FUSED>(own, j0, cols.start, top),
+                2 => self.backward_chunk::<W, FUSED, 2>(own, j0, cols.start, top),
+                3 => self.backward_chunk::<W, FUSED, 3>(own, j0, cols.start, top),
+                _ => self.backward_chunk::<W, FUSED, 4>(own, j0, cols.start, top),
+            }
+            end = j0;
+        }
+    }
+
+    /// [`Self::backward`] on one column j.
+    #[inline(always)]
+    fn backward_column<const W: usize, const FUSED: bool>(
+        &self,
+        own: &mut [[f64; W]],
+        j: usize,
+        own_start: usize,
+        top: &[[f64; W]],
+    ) {
+        let top_start = self.top_start();
+        // Two partial sums: one chain of dependent multiply-adds would wait on each one's
+        // latency.
+        let (mut s, mut t) = (own[j - own_start], [0.0f64; W]);
+        let (lo, mid, hi) = (self.col_ptr[j], self.top_from[j], self.col_ptr[j + 1]);
+        let (own_rows, top_rows) = self.rows_of(j).split_at(mid - lo);
+        gather::<W, FUSED>(
+            own_rows,
+            &self.vals[lo..mid],
+            own,
+            own_start,
+            &mut s,
+            &mut t,
+        );
+        gather::<W, FUSED>(
+            top_rows,
+            &self.vals[mid..hi],
+            top,
+            top_start,
+            &mut s,
+            &mut t,
+        );
+        for c in 0..W {
+            s[c] += t[c];
+        }
+        if !self.unit {
+            let d = 1.0 / self.diag[j];
+            s.iter_mut().for_each(|v| *v *= d);
+        }
+        own[j - own_start] = s;
+    }
+
+    /// [`Self::backward`] on the Q columns `j0..j0 + Q` of one supernode: the sums over the
+    /// rows below them all (those of the last column) at once, each row read once, then
+    /// their triangle, last column first.
+    #[inline(always)]
+    fn backward_chunk<const W: usize, const FUSED: bool, const Q: usize>(
+        &self,
+        own: &mut [[f64; W]],
+        j0: usize,
+        own_start: usize,
+        top: &[[f64; W]],
+    ) {
+        let top_start = self.top_start();
+        let last = j0 + Q - 1;
+        let (lo, mid, hi) = (
+            self.col_ptr[last],
+            self.top_from[last],
+            self.col_ptr[last + 1],
+        );
+        let (own_rows, top_rows) = self.rows_of(last).split_at(mid - lo);
+        let starts: [usize; Q] = std::array::from_fn(|c| self.col_ptr[j0 + c] + Q - 1 - c);
+        let m = hi - lo;
+        let values: [&[f64]; Q] = std::array::from_fn(|c| &self.vals[starts[c]..starts[c] + m]);
+        let mut sums = [[0.0f64; W]; Q];
+        let skip = own_rows.len();
+        gather_rows::<W, FUSED, Q>(own_rows, &values, 0, own, own_start, &mut sums);
+        gather_rows::<W, FUSED, Q>(top_rows, &values, skip, top, top_start, &mut sums);
+        for c in (0..Q).rev() {
+            let j = j0 + c;
+            let mut s = own[j - own_start];
+            for w in 0..W {
+                s[w] += sums[c][w];
+            }
+            // Column j's first rows are the chunk's next columns, solved already.
+            let lo = self.col_ptr[j];
+            for (e, &l) in self.vals[lo..lo + Q - 1 - c].iter().enumerate() {
+                let yi = own[j + 1 + e - own_start];
+                for w in 0..W {
+                    s[w] = fnmadd::<FUSED>(l, yi[w], s[w]);
+                }
             }
             if !self.unit {
                 let d = 1.0 / self.diag[j];
@@ -838,9 +966,68 @@ impl ColumnFactor {
         }
     }
 
+    /// Columns whose sweeps a chunk takes with the column before ([`Self::continues`]).
+    #[cfg(test)]
+    pub(crate) fn columns_continuing_a_supernode(&self) -> usize {
+        (0..self.nrows().saturating_sub(1))
+            .filter(|&j| self.continues(j))
+            .count()
+    }
+
     fn top_start(&self) -> usize {
         *self.bounds.last().expect("one bound at least")
     }
+}
+
+/// `y[row − offset] −= Σ_c values[c][skip + p]·solved[c]` for every row (p its place in
+/// `rows`): a chunk's update of the rows below it (no closure: one would be compiled
+/// without the caller's SIMD features, and its fused multiply-adds would call libm).
+#[inline(always)]
+fn scatter_rows<const W: usize, const FUSED: bool, const Q: usize>(
+    rows: &[u32],
+    values: &[&[f64]; Q],
+    skip: usize,
+    solved: &[[f64; W]; Q],
+    y: &mut [[f64; W]],
+    offset: usize,
+) {
+    let values: [&[f64]; Q] = std::array::from_fn(|c| &values[c][skip..skip + rows.len()]);
+    for (p, &i) in rows.iter().enumerate() {
+        let yi = &mut y[i as usize - offset];
+        let mut acc = *yi;
+        for c in 0..Q {
+            let l = values[c][p];
+            for w in 0..W {
+                acc[w] = fnmadd::<FUSED>(l, solved[c][w], acc[w]);
+            }
+        }
+        *yi = acc;
+    }
+}
+
+/// `sums[c] −= Σ_p values[c][skip + p]·y[rows[p] − offset]`: a chunk's sums over the rows
+/// below it, each row read once for all its columns.
+#[inline(always)]
+fn gather_rows<const W: usize, const FUSED: bool, const Q: usize>(
+    rows: &[u32],
+    values: &[&[f64]; Q],
+    skip: usize,
+    y: &[[f64; W]],
+    offset: usize,
+    sums: &mut [[f64; W]; Q],
+) {
+    let values: [&[f64]; Q] = std::array::from_fn(|c| &values[c][skip..skip + rows.len()]);
+    let mut acc = *sums;
+    for (p, &i) in rows.iter().enumerate() {
+        let yr = &y[i as usize - offset];
+        for c in 0..Q {
+            let l = values[c][p];
+            for w in 0..W {
+                acc[c][w] = fnmadd::<FUSED>(l, yr[w], acc[c][w]);
+            }
+        }
+    }
+    *sums = acc;
 }
 
 /// `s, t −= Σ l·y[row − offset]` over the entries, alternating between the two sums.
@@ -943,11 +1130,17 @@ mod tests {
     /// `K = L + σM` solved at a positive shift (Cholesky) and inside the spectrum (`LDLᵀ`),
     /// with the factor's tree whole or split into two subtrees, for blocks that take every
     /// path (groups on threads, one group on split subtrees, narrower widths): every residual
-    /// `‖Kx − b‖/‖b‖` is at rounding level, for both a lumped and a consistent mass.
+    /// `‖Kx − b‖/‖b‖` is at rounding level, for both a lumped and a consistent mass, on a
+    /// simplicial factor (2,562 vertices) and a supernodal one (10,242), whose sweeps take
+    /// a supernode's columns by chunks.
     #[test]
     fn block_solves_leave_rounding_residuals_for_cholesky_and_ldlt_factors() {
-        for mass in [MassKind::Lumped, MassKind::Fem] {
-            let op = LaplaceBeltrami::new(&crate::mesh::icosphere(4), mass).unwrap();
+        for (level, mass) in [
+            (4, MassKind::Lumped),
+            (4, MassKind::Fem),
+            (5, MassKind::Lumped),
+        ] {
+            let op = LaplaceBeltrami::new(&crate::mesh::icosphere(level), mass).unwrap();
             let n = op.n();
             let mut rng = SplitMix64(5);
             // σ = 0.5 (definite) and −7.3 (between l = 2's 6 and l = 3's 12: indefinite);
@@ -966,6 +1159,13 @@ mod tests {
                     );
                 }
                 f.check_structure();
+                let chunked = f.columns_continuing_a_supernode();
+                assert_eq!(
+                    chunked > op.n() / 2,
+                    level == 5,
+                    "level {level}: {chunked} of {} columns continue a supernode",
+                    op.n()
+                );
                 // 11 columns: groups of 8 and 3 on two threads; 8 and 5: one group, swept
                 // by both subtrees' threads on a split factor.
                 for (threads, cols) in [(1, 11), (2, 11), (2, 8), (2, 5)] {
@@ -983,7 +1183,7 @@ mod tests {
                     let worst = errors.iter().cloned().fold(0.0, f64::max);
                     assert!(
                         worst < 1e-11,
-                        "{mass:?} σ = {sigma}, {threads} threads, {cols} columns: {worst:e}"
+                        "level {level}, {mass:?} σ = {sigma}, {threads} threads, {cols} columns: {worst:e}"
                     );
                 }
             }
