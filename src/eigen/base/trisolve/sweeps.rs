@@ -61,7 +61,7 @@ impl ColumnFactor {
     ) {
         let top_start = self.top_start();
         let mut solved = [[0.0f64; W]; Q];
-        for c in 0..Q {
+        for (c, slot) in solved.iter_mut().enumerate() {
             let j = j0 + c;
             let mut yj = own[j - own_start];
             if !self.unit {
@@ -69,7 +69,7 @@ impl ColumnFactor {
                 yj.iter_mut().for_each(|v| *v *= d);
                 own[j - own_start] = yj;
             }
-            solved[c] = yj;
+            *slot = yj;
             // Column j's first rows are the chunk's next columns.
             let lo = self.col_ptr[j];
             for (e, &l) in self.vals[lo..lo + Q - 1 - c].iter().enumerate() {
