@@ -956,3 +956,71 @@ fn simd_cap_runs_the_narrower_kernels_with_the_same_results() {
     assert_eq!(ignored, widest);
     assert_eq!(evals_bad, evals);
 }
+
+/// `--memory-limit`: under a cap below what the usual solve takes, the band solve takes a
+/// smaller basis (2k instead of 3k) and a lower peak, with the same eigenpairs; under a cap
+/// it cannot fit, it is refused before it allocates, the cap named; a size that is not one
+/// is refused, the flag named.
+#[test]
+fn a_memory_limit_shrinks_the_solve_or_refuses_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("sphere.obj");
+    let mesh = mesh.to_str().unwrap();
+    let made = adf(&["generate", "icosphere", "--level", "5", "--out", mesh]);
+    assert!(made.status.success());
+    let solve = |cap: Option<&str>| {
+        let mut args = vec!["eigen", mesh, "-k", "60", "--json", "--quiet"];
+        if let Some(cap) = cap {
+            args.extend(["--memory-limit", cap]);
+        }
+        stdout_json(&adf(&args))
+    };
+    let free = solve(None);
+    let peak = free["peak_rss_bytes"].as_f64().unwrap();
+    let cap = format!("{}", (0.8 * peak) as u64);
+    let capped = solve(Some(&cap));
+    let basis = |v: &serde_json::Value| v["solver"]["basis_size"].as_u64().unwrap();
+    assert!(
+        basis(&capped) < basis(&free),
+        "basis {} under a cap of {cap} bytes against {}",
+        basis(&capped),
+        basis(&free)
+    );
+    let capped_peak = capped["peak_rss_bytes"].as_f64().unwrap();
+    assert!(capped_peak < peak, "peak {capped_peak} against {peak}");
+    let values = |v: &serde_json::Value| -> Vec<f64> {
+        v["eigenvalues"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let (a, b) = (values(&free), values(&capped));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-9 * x.abs().max(a[1]), "{x} against {y}");
+    }
+    let worst = capped["residuals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.as_f64().unwrap())
+        .fold(0.0, f64::max);
+    assert!(worst <= 1e-8, "residual {worst:e}");
+    expect_error(
+        &["eigen", mesh, "-k", "60", "--memory-limit", "1M", "--quiet"],
+        4,
+        &[
+            "k = 60 on 10242 vertices",
+            "under the memory limit of 0.00 GB",
+        ],
+    );
+    let bad = adf(&["eigen", mesh, "-k", "60", "--memory-limit", "20X"]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(bad.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--memory-limit") && err.contains("unknown unit \"X\""),
+        "{err}"
+    );
+}

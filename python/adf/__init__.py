@@ -55,6 +55,7 @@ __all__ = [
     "match",
     "render",
     "segment",
+    "set_memory_limit",
     "skeleton",
 ]
 
@@ -547,6 +548,18 @@ def evaluate(labels: Any, truth: Any) -> dict:
     a = np.ascontiguousarray(np.asarray(labels).astype(np.int64, copy=False))
     b = np.ascontiguousarray(np.asarray(truth).astype(np.int64, copy=False))
     return json.loads(_adf.evaluate(a, b))
+
+
+def set_memory_limit(limit: float | str | None) -> int | None:
+    """Caps the memory this process's solves plan for, or lifts the cap (``None``).
+
+    ``limit`` is bytes or a size such as ``"20G"`` or ``"16GiB"``. A solve sizes itself to
+    fit under the cap with what the process already holds (a band solve takes a smaller
+    basis, down to the least it converges with) or raises ``MemoryError`` before it
+    allocates, as it does against the machine's and the control group's memory (a Slurm
+    job's ``--mem``). The same as the CLI's ``--memory-limit``. Returns the cap in bytes.
+    """
+    return _adf.set_memory_limit(limit)
 
 
 def render(

@@ -510,6 +510,30 @@ fn labels(a: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<u32>> {
         .collect()
 }
 
+/// Caps the memory the process's solves plan for (bytes, or a size such as "20G"; None
+/// lifts the cap); returns the cap now in force.
+#[pyfunction]
+#[pyo3(signature = (limit=None))]
+fn set_memory_limit(limit: Option<&Bound<'_, PyAny>>) -> PyResult<Option<u64>> {
+    let bytes = match limit {
+        None => None,
+        Some(v) if v.is_none() => None,
+        Some(v) => {
+            Some(match v.extract::<String>() {
+                Ok(text) => adf::eigen::parse_bytes(&text).map_err(PyValueError::new_err)?,
+                Err(_) => {
+                    let x: f64 = v.extract().map_err(|_| {
+                    PyTypeError::new_err("memory limit: expected bytes (a number), a size such as \"20G\", or None")
+                })?;
+                    adf::eigen::parse_bytes(&format!("{x}")).map_err(PyValueError::new_err)?
+                }
+            })
+        }
+    };
+    adf::eigen::set_memory_limit(bytes);
+    Ok(adf::eigen::memory_limit())
+}
+
 /// Scores JSON.
 #[pyfunction]
 fn evaluate(labels_ours: &Bound<'_, PyAny>, labels_truth: &Bound<'_, PyAny>) -> PyResult<String> {
@@ -746,6 +770,7 @@ fn _adf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(adf_fields, m)?)?;
     m.add_function(wrap_pyfunction!(skeleton, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(set_memory_limit, m)?)?;
     m.add_function(wrap_pyfunction!(geodesic, m)?)?;
     m.add_function(wrap_pyfunction!(match_meshes, m)?)?;
     m.add_function(wrap_pyfunction!(descriptors, m)?)?;

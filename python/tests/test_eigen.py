@@ -231,3 +231,19 @@ def test_gpu_trouble_is_a_gpu_error(spot):
         assert "no GPU adapter" in str(e) or "adapter" in str(e)
     else:
         pytest.fail("an adapter that does not exist must raise adf.GpuError")
+
+
+def test_a_memory_limit_refuses_a_solve_that_cannot_fit_and_lifts(sphere6):
+    V, F = sphere6
+    try:
+        assert adf.set_memory_limit("1M") == 1_000_000
+        with pytest.raises(MemoryError, match="under the memory limit of 0.00 GB"):
+            adf.eigen(V, F, 60)
+        with pytest.raises(ValueError, match="unknown unit"):
+            adf.set_memory_limit("20X")
+        with pytest.raises(TypeError, match="memory limit"):
+            adf.set_memory_limit([1])
+    finally:
+        assert adf.set_memory_limit(None) is None
+    w, _ = adf.eigen(V, F, 60)
+    assert abs(w[1] - 2.0) < 1e-2

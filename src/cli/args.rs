@@ -92,6 +92,11 @@ pub struct SolverArgs {
     /// Target pairs per slice (0: the default).
     #[arg(long, default_value_t = 0)]
     pub slice_pairs: usize,
+    /// The most memory the process may hold at its peak (e.g. 20G, 16GiB): solves size
+    /// themselves to fit under it, or are refused before they allocate (default: what the
+    /// machine and its control group leave available).
+    #[arg(long, value_parser = adf::eigen::parse_bytes)]
+    pub memory_limit: Option<u64>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -102,8 +107,10 @@ pub enum SlicingArg {
 }
 
 impl SolverArgs {
-    /// The library's settings for these flags.
+    /// The library's settings for these flags (and `--memory-limit`, a cap on the whole
+    /// process, set on the library as it reads them).
     pub fn settings(&self) -> Settings {
+        adf::eigen::set_memory_limit(self.memory_limit);
         Settings {
             backend: match self.backend {
                 BackendArg::Cpu => Backend::Cpu,

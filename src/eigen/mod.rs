@@ -47,7 +47,9 @@ pub mod pairs;
 pub mod slicing;
 mod system;
 
-pub use base::machine::{MachineInfo, limit_heap_retention, machine_info};
+pub use base::machine::{
+    MachineInfo, limit_heap_retention, machine_info, memory_limit, parse_bytes, set_memory_limit,
+};
 pub(crate) use base::machine::{available_cores, par_map, with_threads};
 pub use base::residual::relative_residuals;
 pub use block::AdapterInfo;

@@ -101,11 +101,83 @@ pub(crate) fn plan_band_memory(
 /// the process's control group (a Slurm job's `--mem`, a container's limit) leaves less
 /// (None off Linux). `MemAvailable` counts the whole machine, so a job on a shared node
 /// sized by it alone would be killed by its group's limit instead of refused.
+///
+/// Under a cap set by [`set_memory_limit`], also no more than the cap less what the process
+/// holds now (its resident set): the cap is on the process's peak, whatever it holds
+/// already (a mesh, earlier results).
 pub(crate) fn available_bytes() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let machine = line.split_whitespace().nth(1)?.parse::<f64>().ok()? * 1024.0;
-    Some(cgroup_headroom().map_or(machine, |group| machine.min(group)))
+    let machine = read_kib_field("/proc/meminfo", "MemAvailable:").map(|kib| kib * 1024.0);
+    let machine = machine.map(|m| cgroup_headroom().map_or(m, |group| m.min(group)));
+    let capped = memory_limit().map(|limit| {
+        let held = read_kib_field("/proc/self/status", "VmRSS:").map_or(0.0, |kib| kib * 1024.0);
+        (limit as f64 - held).max(0.0)
+    });
+    match (machine, capped) {
+        (Some(m), Some(c)) => Some(m.min(c)),
+        (m, c) => m.or(c),
+    }
+}
+
+/// A `Name:   value kB` line's value from a /proc file.
+fn read_kib_field(file: &str, name: &str) -> Option<f64> {
+    let s = std::fs::read_to_string(file).ok()?;
+    let line = s.lines().find(|l| l.starts_with(name))?;
+    line.split_whitespace().nth(1)?.parse::<f64>().ok()
+}
+
+/// The cap [`set_memory_limit`] set, in bytes (0: none).
+static MEMORY_LIMIT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// Caps the memory this process's solves plan for, in bytes, or lifts the cap (None). A
+/// band solve then sizes its basis to what fits under the cap (down to the least it can
+/// converge with) and any solve that cannot fit is refused before it allocates, as it is
+/// against the machine's or the control group's memory. For a node shared with other
+/// work, where `MemAvailable` would let one solve take everything; the cap is the whole
+/// process's (the CLI's `--memory-limit`, Python's `adf.set_memory_limit`).
+pub fn set_memory_limit(bytes: Option<u64>) {
+    MEMORY_LIMIT.store(bytes.unwrap_or(0), std::sync::atomic::Ordering::SeqCst);
+}
+
+/// The cap set by [`set_memory_limit`], if any.
+pub fn memory_limit() -> Option<u64> {
+    match MEMORY_LIMIT.load(std::sync::atomic::Ordering::SeqCst) {
+        0 => None,
+        bytes => Some(bytes),
+    }
+}
+
+/// A size in bytes from text: a number with an optional unit, decimal (`k`, `M`, `G`, `T`,
+/// with or without `B`) or binary (`KiB`, `MiB`, `GiB`, `TiB`): "20G", "1.5e10", "16 GiB".
+pub fn parse_bytes(text: &str) -> std::result::Result<u64, String> {
+    let t = text.trim();
+    let split = t
+        .find(|c: char| c.is_ascii_alphabetic() && c != 'e' && c != 'E')
+        .unwrap_or(t.len());
+    let (number, unit) = (t[..split].trim(), t[split..].trim());
+    let scale = match unit.to_ascii_lowercase().as_str() {
+        "" | "b" => 1.0,
+        "k" | "kb" => 1e3,
+        "m" | "mb" => 1e6,
+        "g" | "gb" => 1e9,
+        "t" | "tb" => 1e12,
+        "kib" => 1024.0,
+        "mib" => 1024f64.powi(2),
+        "gib" => 1024f64.powi(3),
+        "tib" => 1024f64.powi(4),
+        _ => {
+            return Err(format!(
+                "unknown unit {unit:?} in {text:?} (use e.g. 20G, 16GiB or bytes)"
+            ));
+        }
+    };
+    match number.parse::<f64>() {
+        Ok(v) if v.is_finite() && v * scale >= 1.0 && v * scale < 2f64.powi(63) => {
+            Ok((v * scale) as u64)
+        }
+        _ => Err(format!(
+            "expected a positive size such as 20G or 16GiB, got {text:?}"
+        )),
+    }
 }
 
 /// The least room left under the memory limits of this process's control group and the
@@ -189,11 +261,24 @@ fn check_memory(bytes: f64, what: &str, hint: &str) -> Result<()> {
     }
 }
 
+/// Bytes as GB, with two decimals below 10 GB (a small cap's figures would round alike).
+fn gigabytes(bytes: f64) -> String {
+    let gb = bytes / 1e9;
+    if gb < 10.0 {
+        format!("{gb:.2} GB")
+    } else {
+        format!("{gb:.1} GB")
+    }
+}
+
 fn out_of_memory(bytes: f64, what: &str, available: f64, hint: &str) -> Error {
+    let cap = memory_limit().map_or(String::new(), |limit| {
+        format!(" under the memory limit of {}", gigabytes(limit as f64))
+    });
     Error::OutOfMemory(format!(
-        "{what} needs about {:.1} GB of memory but {:.1} GB are available; {hint}",
-        bytes / 1e9,
-        available / 1e9,
+        "{what} needs about {} of memory but {} are available{cap}; {hint}",
+        gigabytes(bytes),
+        gigabytes(available),
     ))
 }
 
@@ -453,5 +538,21 @@ mod tests {
             headroom("1000", "600", v1_stat, "total_inactive_file"),
             Some(700.0)
         );
+    }
+
+    /// Sizes as `--memory-limit` takes them: decimal and binary units, a bare number of
+    /// bytes; nonsense refused with the text named.
+    #[test]
+    fn sizes_parse_in_decimal_and_binary_units() {
+        assert_eq!(parse_bytes("20G"), Ok(20_000_000_000));
+        assert_eq!(parse_bytes("20 GB"), Ok(20_000_000_000));
+        assert_eq!(parse_bytes("16GiB"), Ok(16 << 30));
+        assert_eq!(parse_bytes("1.5e10"), Ok(15_000_000_000));
+        assert_eq!(parse_bytes("512MiB"), Ok(512 << 20));
+        assert_eq!(parse_bytes("300k"), Ok(300_000));
+        for bad in ["", "20X", "-1G", "0", "G", "1e400"] {
+            let err = parse_bytes(bad).unwrap_err();
+            assert!(err.contains(&format!("{bad:?}")), "{bad}: {err}");
+        }
     }
 }

@@ -44,12 +44,15 @@ impl ShiftInvertLanczos<'_> {
     }
 
     /// Whether a plain band solve of `k` pairs (not a slice's, not filtered) on this mesh is
-    /// memory-bound: its usual basis of 3k columns would pass [`MEMORY_BOUND_BASIS_BYTES`].
+    /// memory-bound: its usual basis of 3k columns would pass [`MEMORY_BOUND_BASIS_BYTES`],
+    /// or half the memory available here (a small machine, or a `--memory-limit`: there a
+    /// smaller basis that fits beats a refusal).
     pub(crate) fn memory_bound_for(&self, k: usize, sized_for: usize) -> bool {
         let columns = 3.0 * sized_for.max(k) as f64;
+        let half_available = self.available_memory().map_or(f64::INFINITY, |a| a / 2.0);
         !self.slice
             && self.filter.is_none()
-            && 8.0 * self.op.n() as f64 * columns > self.memory_bound_bytes
+            && 8.0 * self.op.n() as f64 * columns > self.memory_bound_bytes.min(half_available)
     }
 
     /// Sizes a plain band solve of k pairs before its factor is made (the factor is split
