@@ -49,6 +49,34 @@ impl ColumnFactor {
         }
     }
 
+    /// The rows below the chunk of columns `j0..j0 + Q` (its last column's), those before
+    /// the top and the top's, and each column's entries in them (column c's start
+    /// Q − 1 − c entries into it, after the chunk's own rows).
+    #[inline(always)]
+    fn chunk_below<const Q: usize>(&self, j0: usize) -> (&[u32], &[u32], [&[f64]; Q]) {
+        let last = j0 + Q - 1;
+        let (lo, mid, hi) = (
+            self.col_ptr[last],
+            self.top_from[last],
+            self.col_ptr[last + 1],
+        );
+        let (own_rows, top_rows) = self.rows_of(last).split_at(mid - lo);
+        let values = std::array::from_fn(|c| {
+            let start = self.col_ptr[j0 + c] + Q - 1 - c;
+            &self.vals[start..start + hi - lo]
+        });
+        (own_rows, top_rows, values)
+    }
+
+    /// `y ← y / L_jj` for a Cholesky factor (an `LDLᵀ` factor's L has a unit diagonal).
+    #[inline(always)]
+    fn divide_by_diagonal<const W: usize>(&self, j: usize, y: &mut [f64; W]) {
+        if !self.unit {
+            let d = 1.0 / self.diag[j];
+            y.iter_mut().for_each(|v| *v *= d);
+        }
+    }
+
     /// [`Self::forward`] on the Q columns `j0..j0 + Q` of one supernode: their triangle,
     /// then the rows below them all (those of the last column), each row once.
     #[inline(always)]
@@ -64,11 +92,8 @@ impl ColumnFactor {
         for (c, slot) in solved.iter_mut().enumerate() {
             let j = j0 + c;
             let mut yj = own[j - own_start];
-            if !self.unit {
-                let d = 1.0 / self.diag[j];
-                yj.iter_mut().for_each(|v| *v *= d);
-                own[j - own_start] = yj;
-            }
+            self.divide_by_diagonal(j, &mut yj);
+            own[j - own_start] = yj;
             *slot = yj;
             // Column j's first rows are the chunk's next columns.
             let lo = self.col_ptr[j];
@@ -79,17 +104,7 @@ impl ColumnFactor {
                 }
             }
         }
-        let last = j0 + Q - 1;
-        let (lo, mid, hi) = (
-            self.col_ptr[last],
-            self.top_from[last],
-            self.col_ptr[last + 1],
-        );
-        let (own_rows, top_rows) = self.rows_of(last).split_at(mid - lo);
-        // Column c's entries in those rows start Q − 1 − c entries into it.
-        let starts: [usize; Q] = std::array::from_fn(|c| self.col_ptr[j0 + c] + Q - 1 - c);
-        let m = hi - lo;
-        let values: [&[f64]; Q] = std::array::from_fn(|c| &self.vals[starts[c]..starts[c] + m]);
+        let (own_rows, top_rows, values) = self.chunk_below::<Q>(j0);
         let skip = own_rows.len();
         scatter_rows::<W, FUSED, Q>(own_rows, &values, 0, &solved, own, own_start);
         scatter_rows::<W, FUSED, Q>(top_rows, &values, skip, &solved, top, top_start);
@@ -156,10 +171,7 @@ impl ColumnFactor {
         for c in 0..W {
             s[c] += t[c];
         }
-        if !self.unit {
-            let d = 1.0 / self.diag[j];
-            s.iter_mut().for_each(|v| *v *= d);
-        }
+        self.divide_by_diagonal(j, &mut s);
         own[j - own_start] = s;
     }
 
@@ -175,16 +187,7 @@ impl ColumnFactor {
         top: &[[f64; W]],
     ) {
         let top_start = self.top_start();
-        let last = j0 + Q - 1;
-        let (lo, mid, hi) = (
-            self.col_ptr[last],
-            self.top_from[last],
-            self.col_ptr[last + 1],
-        );
-        let (own_rows, top_rows) = self.rows_of(last).split_at(mid - lo);
-        let starts: [usize; Q] = std::array::from_fn(|c| self.col_ptr[j0 + c] + Q - 1 - c);
-        let m = hi - lo;
-        let values: [&[f64]; Q] = std::array::from_fn(|c| &self.vals[starts[c]..starts[c] + m]);
+        let (own_rows, top_rows, values) = self.chunk_below::<Q>(j0);
         let mut sums = [[0.0f64; W]; Q];
         let skip = own_rows.len();
         gather_rows::<W, FUSED, Q>(own_rows, &values, 0, own, own_start, &mut sums);
@@ -203,10 +206,7 @@ impl ColumnFactor {
                     s[w] = fnmadd::<FUSED>(l, yi[w], s[w]);
                 }
             }
-            if !self.unit {
-                let d = 1.0 / self.diag[j];
-                s.iter_mut().for_each(|v| *v *= d);
-            }
+            self.divide_by_diagonal(j, &mut s);
             own[j - own_start] = s;
         }
     }
