@@ -9,7 +9,10 @@
 //! (status `ok`, `skipped` or `error` with the message, timings, key figures). A failing mesh
 //! never stops the others. `--shard I/N` takes the meshes whose list index is `I−1 mod N`.
 //!
-//! Memory: one mesh per job at a time, so peak ≈ jobs × (the largest mesh's pipeline);
+//! Memory: one mesh per job at a time; the jobs' solves record what they plan for in one
+//! [`crate::eigen::MemoryLedger`] of the room the batch started with (the machine's, the
+//! control group's or `--memory-limit`'s), each plans for what the others leave, and one that
+//! does not fit beside them waits for one to end: refused only where it would be alone;
 //! threads: each job's solver gets `--threads` or, when that is 0 (all), `max(1, cores / jobs)`.
 //!
 //! ```
@@ -261,6 +264,8 @@ fn process(
         "lambda1": spectra.lambda1s(),
         "eigenpairs": spectra.eigenpairs(),
         "max_relative_residual": spectra.max_residual(),
+        "basis_size": spectra.basis_size(),
+        "peak_rss_bytes": crate::pipeline::peak_rss_bytes(),
     });
     let fields: Vec<field::AdfField> =
         o.ts.iter()
@@ -361,6 +366,10 @@ pub fn run(
     } else {
         (crate::eigen::available_cores() / jobs).max(1)
     };
+    // Jobs at once record what their solves planned for, so that each plans for the room
+    // the others leave (and waits for one to end rather than failing).
+    let ledger = (jobs > 1).then(crate::eigen::MemoryLedger::new).flatten();
+    let job_ids = AtomicUsize::new(0);
     let next = AtomicUsize::new(0);
     let summary = Mutex::new(BatchSummary {
         assigned: mine.len(),
@@ -371,6 +380,7 @@ pub fn run(
     std::thread::scope(|scope| {
         for _ in 0..jobs {
             scope.spawn(|| {
+                let job = job_ids.fetch_add(1, Ordering::SeqCst);
                 // One render device per job, opened at its first picture.
                 let mut renderer: Option<crate::render::Renderer> = None;
                 loop {
@@ -385,7 +395,10 @@ pub fn run(
                         let _ = std::fs::remove_file(dir.join("done.json"));
                         // A panic inside one mesh's pipeline is that mesh's error, not the batch's.
                         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                            process(mesh, &dir, o, threads, &mut renderer)
+                            // What its solve planned for is held until the mesh is done.
+                            crate::eigen::with_memory_ledger(ledger.as_ref(), job, || {
+                                process(mesh, &dir, o, threads, &mut renderer)
+                            })
                         }))
                         .unwrap_or_else(|p| {
                             let what = p

@@ -335,6 +335,14 @@ impl Spectra {
             .fold(0.0, f64::max)
     }
 
+    /// The widest Krylov basis of the components' solves (0 where none was iterative).
+    pub fn basis_size(&self) -> usize {
+        self.solved()
+            .map(|(_, e)| e.stats.basis_size)
+            .max()
+            .unwrap_or(0)
+    }
+
     /// Eigenpairs computed over all components.
     pub fn eigenpairs(&self) -> usize {
         self.solved().map(|(_, e)| e.len()).sum()

@@ -274,3 +274,57 @@ fn batch_pictures_without_a_gpu_driver() {
     pictures.dedup();
     assert_eq!(pictures.len(), 6);
 }
+
+/// Two jobs under a memory limit that holds one solve but not two at once: without a
+/// ledger both planned for the whole room and one was refused (or the peak passed the
+/// limit); with it the second waits for the first, both finish with the eigenpairs of a
+/// one-job run, and the process stays under the limit.
+#[test]
+fn jobs_under_a_memory_limit_wait_for_each_other_instead_of_failing() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = adf::mesh::icosphere(6);
+    let list = dir.path().join("list.txt");
+    for name in ["a.obj", "b.obj"] {
+        adf::output::write_obj(&dir.path().join(name), &mesh).unwrap();
+    }
+    std::fs::write(&list, "a.obj\nb.obj\n").unwrap();
+    let run = |out: &str, extra: &[&str]| {
+        let out = dir.path().join(out);
+        let o = adf()
+            .args(["batch", "--list"])
+            .arg(&list)
+            .arg("--out")
+            .arg(&out)
+            .args(["--steps", "field", "--quiet"])
+            .args(extra)
+            .output()
+            .unwrap();
+        let lines = log(&out);
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(o.status.success(), "{extra:?}: {err} {lines:?}");
+        assert_eq!(lines.len(), 2, "{lines:?}");
+        lines
+    };
+    let alone = run("alone", &["--jobs", "1"]);
+    let peak = |l: &Value| l["figures"]["peak_rss_bytes"].as_f64().unwrap();
+    // One solve's peak with a margin: two at once (about 1.7× here) do not fit.
+    let limit = 1.3 * peak(&alone[1]);
+    let together = run(
+        "together",
+        &[
+            "--jobs",
+            "2",
+            "--memory-limit",
+            &format!("{}", limit as u64),
+        ],
+    );
+    for l in &together {
+        assert!(peak(l) <= limit, "peak {} over the limit {limit}", peak(l));
+        let lambda1 = l["figures"]["lambda1"][0].as_f64().unwrap();
+        let expected = alone[0]["figures"]["lambda1"][0].as_f64().unwrap();
+        assert!(
+            (lambda1 - expected).abs() < 1e-9 * expected,
+            "{lambda1} {expected}"
+        );
+    }
+}

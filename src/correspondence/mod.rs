@@ -255,9 +255,15 @@ impl Shape {
             } else {
                 [&halves[0], &halves[1]]
             };
+            // Each records what its solve planned for, so that the other plans for what is
+            // left (planned together, each would count all of the room).
+            let ledger = crate::eigen::MemoryLedger::new();
+            let job = |i: usize, f: &dyn Fn() -> Result<Shape>| {
+                crate::eigen::with_memory_ledger(ledger.as_ref(), i, f)
+            };
             std::thread::scope(|scope| {
-                let second = scope.spawn(|| Shape::new(second, own_second, &silent));
-                out.push(Shape::new(first, own_first, progress));
+                let second = scope.spawn(|| job(1, &|| Shape::new(second, own_second, &silent)));
+                out.push(job(0, &|| Shape::new(first, own_first, progress)));
                 out.push(second.join().expect("a shape's thread panicked"));
             });
         }

@@ -47,6 +47,7 @@ pub mod pairs;
 pub mod slicing;
 mod system;
 
+pub use base::ledger::{MemoryLedger, with_memory_ledger};
 pub use base::machine::{
     MachineInfo, limit_heap_retention, machine_info, memory_limit, parse_bytes, set_memory_limit,
 };

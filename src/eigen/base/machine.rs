@@ -79,9 +79,9 @@ pub(crate) fn plan_band_memory(
     let what = format!("k = {k} on {n} vertices (its factor included)");
     if factorising > available {
         let hint = format!(
-            "the factorisation alone needs about {:.1} GB ({:.0} M factor entries): \
+            "the factorisation alone needs about {} ({:.0} M factor entries): \
              use a machine with more memory or a coarser mesh",
-            factorising / 1e9,
+            gigabytes(factorising),
             factor / 1e6
         );
         return Err(out_of_memory(factorising, &what, available, &hint));
@@ -97,6 +97,20 @@ pub(crate) fn plan_band_memory(
     })
 }
 
+/// The peak a band solve planned by [`plan_band_memory`] reaches beyond what the process
+/// held: its factorisation, the factor beside its split copy (where made) or beside the
+/// plan's columns.
+pub(crate) fn band_peak_bytes(n: usize, factor_entries: usize, plan: BandPlan) -> f64 {
+    let factor = factor_entries as f64;
+    let split = if plan.split {
+        SPLIT_COPY_BYTES_PER_ENTRY * factor
+    } else {
+        0.0
+    };
+    let beside = split.max(8.0 * n as f64 * plan.columns as f64);
+    (FACTORISING_BYTES_PER_ENTRY * factor).max(FACTOR_BYTES_PER_ENTRY * factor + beside)
+}
+
 /// The memory this process may still take, in bytes: Linux's `MemAvailable`, or less where
 /// the process's control group (a Slurm job's `--mem`, a container's limit) leaves less
 /// (None off Linux). `MemAvailable` counts the whole machine, so a job on a shared node
@@ -104,7 +118,8 @@ pub(crate) fn plan_band_memory(
 ///
 /// Under a cap set by [`set_memory_limit`], also no more than the cap less what the process
 /// holds now (its resident set): the cap is on the process's peak, whatever it holds
-/// already (a mesh, earlier results).
+/// already (a mesh, earlier results). And for a job of a [`super::ledger::MemoryLedger`], no
+/// more than its room less what the other jobs planned for.
 pub(crate) fn available_bytes() -> Option<f64> {
     let machine = read_kib_field("/proc/meminfo", "MemAvailable:").map(|kib| kib * 1024.0);
     let machine = machine.map(|m| cgroup_headroom().map_or(m, |group| m.min(group)));
@@ -112,9 +127,14 @@ pub(crate) fn available_bytes() -> Option<f64> {
         let held = read_kib_field("/proc/self/status", "VmRSS:").map_or(0.0, |kib| kib * 1024.0);
         (limit as f64 - held).max(0.0)
     });
-    match (machine, capped) {
+    let room = match (machine, capped) {
         (Some(m), Some(c)) => Some(m.min(c)),
         (m, c) => m.or(c),
+    };
+    // Under a ledger, also no more than what the other jobs' plans leave.
+    match super::ledger::ledger_room() {
+        Some(left) => Some(room.map_or(left, |r| r.min(left))),
+        None => room,
     }
 }
 

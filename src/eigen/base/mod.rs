@@ -5,6 +5,7 @@
 
 pub(crate) mod columns;
 pub(crate) mod dense;
+pub(crate) mod ledger;
 pub(crate) mod machine;
 pub(crate) mod ordering;
 pub(crate) mod ortho;

@@ -5,8 +5,9 @@
 
 use super::ShiftInvertLanczos;
 use super::filter::{FILTER_BLOCK, FILTER_SMALL_BLOCK_FACTOR};
-use crate::eigen::base::machine::{available_bytes, plan_band_memory};
-use crate::error::Result;
+use crate::eigen::base::ledger::{changes_seen, reserve, turn_to_plan, wait_for_change};
+use crate::eigen::base::machine::{available_bytes, band_peak_bytes, plan_band_memory};
+use crate::error::{Error, Result};
 
 /// A plain band solve whose basis of 3k columns would take more than this is memory-bound:
 /// it takes a basis of 2k in blocks of [`MEMORY_BOUND_BLOCK`]. On the 655k sphere at
@@ -63,10 +64,35 @@ impl ShiftInvertLanczos<'_> {
     }
 
     pub(super) fn plan_band_sized(&mut self, k: usize, sized_for: usize) -> Result<()> {
+        loop {
+            let turn = turn_to_plan();
+            let seen = changes_seen();
+            let planned = self.plan_band_now(k, sized_for);
+            if let Ok(Some(peak)) = planned {
+                reserve(peak);
+            }
+            drop(turn);
+            match planned {
+                Ok(_) => return Ok(()),
+                // Beside other jobs (a ledger's): wait for one to free memory, then plan
+                // again; refused only where that cannot help.
+                Err(e @ Error::OutOfMemory(_)) => {
+                    if self.memory_for_tests.is_some() || !wait_for_change(seen) {
+                        return Err(e);
+                    }
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// [`Self::plan_band_sized`] against the memory here now; the peak planned for where
+    /// the factor is yet to be made (None otherwise, and for a dense solve).
+    fn plan_band_now(&mut self, k: usize, sized_for: usize) -> Result<Option<f64>> {
         self.memory_bound = self.memory_bound_for(k, sized_for);
         self.basis_cap = None;
         if self.solved_densely() {
-            return Ok(());
+            return Ok(None);
         }
         // Before the factorisation, its peak and the factor itself count; after it, what
         // is left is for the basis.
@@ -91,7 +117,7 @@ impl ShiftInvertLanczos<'_> {
         if plan.columns < wanted {
             self.basis_cap = Some(plan.columns - extra);
         }
-        Ok(())
+        Ok(entries.map(|e| band_peak_bytes(n, e, plan)))
     }
 
     /// The memory a solve may take: what this machine has available (tests set less).
