@@ -55,6 +55,7 @@ pub mod error;
 pub mod evaluate;
 pub mod field;
 pub mod geodesic;
+pub mod heap;
 pub mod mesh;
 pub mod operator;
 pub mod output;

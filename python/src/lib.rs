@@ -26,6 +26,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+/// The extension's freed solver memory goes back to the system, not into the Python
+/// process's heap; numpy's and the user's allocations keep the system allocator's policy.
+#[global_allocator]
+static HEAP: adf::heap::SolverHeap = adf::heap::SolverHeap;
+
 pyo3::create_exception!(
     _adf,
     GpuError,

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import pathlib
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import scipy.linalg as la
@@ -247,3 +251,38 @@ def test_a_memory_limit_refuses_a_solve_that_cannot_fit_and_lifts(sphere6):
         assert adf.set_memory_limit(None) is None
     w, _ = adf.eigen(V, F, 60)
     assert abs(w[1] - 2.0) < 1e-2
+
+
+def test_a_solve_leaves_only_its_result_in_the_process():
+    # In a fresh interpreter, so no other test's heap counts. glibc's own policy kept the
+    # solver's freed blocks in the heap: 91 MB held after two calls beside a 33 MB result,
+    # 64 MB once it was freed; the extension maps its large blocks itself (adf::heap): 46-50
+    # MB and 16 MB (huge pages round some blocks up).
+    script = """
+import sys
+sys.path.insert(0, sys.argv[1])
+from conftest import icosphere
+import adf
+
+def rss():
+    with open("/proc/self/status") as f:
+        return next(int(l.split()[1]) * 1024 for l in f if l.startswith("VmRSS"))
+
+V, F = icosphere(6)
+before = rss()
+for _ in range(2):
+    w, phi = adf.eigen(V, F, 100)
+held = rss() - before
+del phi
+print(w.size * V.shape[0] * 8, held, rss() - before)
+"""
+    if not pathlib.Path("/proc/self/status").exists():
+        pytest.skip("reads the resident set from /proc")
+    tests = str(pathlib.Path(__file__).resolve().parent)
+    out = subprocess.run(
+        [sys.executable, "-c", script, tests], capture_output=True, text=True, check=True
+    ).stdout.split()
+    result, held, after = (int(x) for x in out)
+    assert result == 100 * 40962 * 8
+    assert held <= 2.0 * result, f"{held / 1e6:.1f} MB held beside a {result / 1e6:.1f} MB result"
+    assert after <= 0.75 * result, f"{after / 1e6:.1f} MB held after the result was freed"
