@@ -4,13 +4,15 @@
 //! glibc raises its mmap threshold each time a large block is freed, after which later
 //! blocks of up to 32 MiB come from the heap and stay there when freed. [`SolverHeap`] is
 //! a global allocator that sends large blocks to `mmap`/`munmap` (`mremap` to grow, huge
-//! pages advised from [`HUGE_BYTES`]) and the rest to the system allocator. The `adf`
+//! pages advised for middling blocks) and the rest to the system allocator. The `adf`
 //! binary and the Python extension install it; in Python it changes only the extension's
 //! own allocations, not numpy's or the user's. Measured (163k sphere, k = 100, AVX2 EPYC):
 //! `adf.eigen`'s peak 712 → 635 MB and the memory held afterwards beside its 125 MB result
-//! 293 → 182 MB in the same time (5.6–7.4 s both ways); 655k vertices 700 → 507 MB held for
-//! a 500 MB result. A match's many 1–40 MB buffers cost the same time as from the heap
-//! (46k → 30k vertices in Python: 6.6–8.1 s both ways, peak 556–596 → 413 MB): a fresh
+//! 293 → 182 MB in the same time (5.6–7.4 s both ways; 8.6–9.8 s in a slow phase of the
+//! VM); 655k vertices 700 → 507 MB held for a 500 MB result; the CLI on 2.62M vertices 6.83
+//! → 6.84 GB, 143.9 → 133.1 s. A match's many 1–40 MB buffers cost the same time as from the
+//! heap, within the VM's noise (46k → 30k vertices in Python: 6.6–8.1 s both ways, 7.5–12.0 s
+//! in the slow phase; peak 554–632 → 413–498 MB): a fresh
 //! mapping is faulted in 2 MiB at a time, where the fixed 128 KiB mmap threshold that the
 //! binary used before faulted each 4 KiB page and cost that pair 1.4 s in the kernel.
 
@@ -20,10 +22,16 @@ use std::alloc::{GlobalAlloc, Layout, System};
 /// solver sizes its per-chunk scratch to stay under it).
 pub const DIRECT_BYTES: usize = 128 * 1024;
 
-/// Blocks this large are faulted in 2 MiB at a time where transparent huge pages are on
-/// by advice (`madvise`, the common setting): a freshly mapped block otherwise costs a fault
-/// per 4 KiB page.
+/// Blocks from this size up to [`HUGE_MAX_BYTES`] are faulted in 2 MiB at a time where
+/// transparent huge pages are on by advice (`madvise`, the common setting): a freshly mapped
+/// block otherwise costs a fault per 4 KiB page, which a match's many short-lived 1–40 MB
+/// buffers feel.
 const HUGE_BYTES: usize = 4 << 20;
+
+/// Larger blocks (a big solve's basis and factor) are left as glibc mapped them: their page
+/// faults are small next to the work done on them, and the kernel's compaction for huge
+/// pages can stall a solve that fills the machine's memory.
+const HUGE_MAX_BYTES: usize = 256 << 20;
 
 /// Mapped blocks are page-aligned; a layout asking for more goes to the system allocator.
 const PAGE_ALIGN: usize = 4096;
@@ -53,7 +61,7 @@ unsafe fn map(size: usize) -> *mut u8 {
     if p == libc::MAP_FAILED {
         return std::ptr::null_mut();
     }
-    if size >= HUGE_BYTES {
+    if (HUGE_BYTES..HUGE_MAX_BYTES).contains(&size) {
         // SAFETY: advice on the mapping just made; failure (THP off) changes nothing.
         unsafe { libc::madvise(p, size, libc::MADV_HUGEPAGE) };
     }
