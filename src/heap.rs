@@ -1,20 +1,22 @@
-//! The process's heap policy for solves: blocks of [`DIRECT_BYTES`] or more are mapped and
-//! unmapped directly, so a solve's freed factor, basis and scratch go back to the system.
+//! A heap policy for solves in a process adf does not own (the Python extension): blocks of
+//! [`DIRECT_BYTES`] or more are mapped and unmapped directly, so a solve's freed factor,
+//! basis and scratch go back to the system.
 //!
 //! glibc raises its mmap threshold each time a large block is freed, after which later
-//! blocks of up to 32 MiB come from the heap and stay there when freed. [`SolverHeap`] is
-//! a global allocator that sends large blocks to `mmap`/`munmap` (`mremap` to grow, huge
-//! pages advised for middling blocks) and the rest to the system allocator. The `adf`
-//! binary and the Python extension install it; in Python it changes only the extension's
-//! own allocations, not numpy's or the user's. Measured (163k sphere, k = 100, AVX2 EPYC):
-//! `adf.eigen`'s peak 712 → 635 MB and the memory held afterwards beside its 125 MB result
-//! 293 → 182 MB in the same time (5.6–7.4 s both ways; 8.6–9.8 s in a slow phase of the
-//! VM); 655k vertices 700 → 507 MB held for a 500 MB result; the CLI on 2.62M vertices 6.83
-//! → 6.84 GB, 143.9 → 133.1 s. A match's many 1–40 MB buffers cost the same time as from the
-//! heap, within the VM's noise (46k → 30k vertices in Python: 6.6–8.1 s both ways, 7.5–12.0 s
-//! in the slow phase; peak 554–632 → 413–498 MB): a fresh
-//! mapping is faulted in 2 MiB at a time, where the fixed 128 KiB mmap threshold that the
-//! binary used before faulted each 4 KiB page and cost that pair 1.4 s in the kernel.
+//! blocks of up to 32 MiB come from the heap and stay there when freed. The `adf` binary owns
+//! its process and fixes the threshold at 128 KiB ([`crate::eigen::limit_heap_retention`]);
+//! an extension doing so would change numpy's and the user's allocations too, so the Python
+//! extension installs [`SolverHeap`] as its global allocator instead: large blocks to
+//! `mmap`/`munmap` (`mremap` to grow, huge pages advised for middling blocks), the rest to
+//! the system allocator, for adf's own allocations only. Measured (Intel Xeon, AVX-512, 2
+//! cores, runs alternating, the same results): `adf.eigen` of k = 100 on the 163k sphere
+//! peaked at 712 → 635 MB and held 293 → 182 MB afterwards beside its 125 MB result, in the
+//! same time (5.6–7.4 s both ways; 8.6–9.8 s in a slow phase of the VM); 655k vertices held
+//! 700 → 507 MB for a 500 MB result; `adf.match` of 46k → 30k vertices 6.6–8.1 s both ways
+//! (7.5–12.0 s in the slow phase), peak 554–632 → 413–498 MB. What it costs: every block is
+//! faulted in afresh, where the heap reused pages; a match of two 5k-vertex lions through
+//! this allocator (measured in the binary) took 0.3 s of system time against 0.1 s (130k page
+//! faults against 29k), which is why `adf match` keeps glibc's own policy.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 
@@ -36,8 +38,7 @@ const HUGE_MAX_BYTES: usize = 256 << 20;
 /// Mapped blocks are page-aligned; a layout asking for more goes to the system allocator.
 const PAGE_ALIGN: usize = 4096;
 
-/// The global allocator of the `adf` binary and the Python extension (Linux; elsewhere
-/// the system allocator).
+/// The Python extension's global allocator (Linux; elsewhere the system allocator).
 pub struct SolverHeap;
 
 #[cfg(target_os = "linux")]

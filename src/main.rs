@@ -293,12 +293,16 @@ enum Shape {
 /// Exit code after Ctrl-C or SIGTERM (the shell's 128 + SIGINT).
 const INTERRUPTED: i32 = 130;
 
-/// Freed solver memory goes back to the system (adf::heap).
-#[global_allocator]
-static HEAP: adf::heap::SolverHeap = adf::heap::SolverHeap;
-
 fn main() {
     let cli = Cli::parse();
+    // A match's eigensolves are small (k = 101) while its steps free and allocate many
+    // buffers of 1–40 MB: with every one mapped and unmapped the 46k -> 30k pair spent 1.4 s
+    // in the kernel (page faults, unmaps) against 0.7 s, 6.8–7.5 s in all against 5.8–5.9 s,
+    // for 0.1 GB more peak memory. Every other command keeps freed solver memory out of the
+    // heap (before any thread starts).
+    if !matches!(cli.command, Command::Match { .. }) {
+        adf::eigen::limit_heap_retention();
+    }
     // Stop at once on Ctrl-C / SIGTERM (solves are not cancellable mid-iteration): remove
     // the temporary files of outputs being written, so nothing half-written remains and
     // every earlier output is as it was.

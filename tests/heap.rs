@@ -1,4 +1,4 @@
-//! The allocator of the binary and the Python extension (`adf::heap`), in a process of its
+//! The Python extension's allocator (`adf::heap`), in a process of its
 //! own: a freed block's address is checked unmapped, which another test's allocation in the
 //! same process could map again.
 #![cfg(target_os = "linux")]

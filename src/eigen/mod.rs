@@ -48,7 +48,9 @@ pub mod slicing;
 mod system;
 
 pub use base::ledger::{MemoryLedger, with_memory_ledger};
-pub use base::machine::{MachineInfo, machine_info, memory_limit, parse_bytes, set_memory_limit};
+pub use base::machine::{
+    MachineInfo, limit_heap_retention, machine_info, memory_limit, parse_bytes, set_memory_limit,
+};
 pub(crate) use base::machine::{available_cores, par_map, with_threads};
 pub use base::residual::relative_residuals;
 pub use block::AdapterInfo;

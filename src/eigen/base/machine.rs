@@ -400,6 +400,21 @@ pub(crate) fn par_columns_mut(
     });
 }
 
+/// Fixes glibc's mmap threshold at its initial 128 KiB. glibc otherwise raises it each time a
+/// large block is freed, after which freed factor and basis memory stays in the process's
+/// heap: about 0.3 GB of a sliced k = 1000 solve's peak on 163k vertices (measured with
+/// `MALLOC_MMAP_THRESHOLD_`). Process-wide, so the `adf` binary calls it at start; a library user may too (or
+/// set `MALLOC_MMAP_THRESHOLD_=131072`). No-op off glibc.
+pub fn limit_heap_retention() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator parameters; called before any other thread
+    // allocates in the binary, and harmless later.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 128 * 1024);
+    }
+}
+
 /// The machine a figure came from: CPU model, the widest SIMD the solver's kernels use on
 /// it, and cores (AVX2 and AVX-512 machines differ by about 2× in the triangular solves).
 #[derive(Clone, Debug, serde::Serialize)]

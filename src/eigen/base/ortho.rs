@@ -26,8 +26,8 @@ pub(crate) struct BlockOrtho<'m> {
 
 /// Rows per chunk so that a chunk of the basis (`rows × j` f64) stays near 256 KiB (in L2;
 /// measured faster than 1 MiB and 4 MiB chunks), and so that the chunk's scratch
-/// (`rows × b` f64) stays under the 128 KiB from which blocks are mapped
-/// ([`crate::heap::DIRECT_BYTES`]): above it the scratch was mapped, faulted in and
+/// (`rows × b` f64) stays under glibc's mmap threshold, which this crate fixes at 128 KiB
+/// ([`crate::eigen::limit_heap_retention`]): above it the scratch was mapped, faulted in and
 /// unmapped at every sweep.
 fn chunk_rows(j: usize, b: usize) -> usize {
     let target: usize = 32_768;

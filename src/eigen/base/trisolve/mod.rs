@@ -246,7 +246,7 @@ impl ColumnFactor {
             }
         }
         vals.truncate(w);
-        // Large blocks are mapped (crate::heap): the shrink is an mremap, not a copy.
+        // Large blocks are mapped (M_MMAP_THRESHOLD): the shrink is an mremap, not a copy.
         vals.shrink_to_fit();
         let (rows, row_start) = rows.finish();
         ColumnFactor {
