@@ -14,9 +14,12 @@
 //! same time (5.6–7.4 s both ways; 8.6–9.8 s in a slow phase of the VM); 655k vertices held
 //! 700 → 507 MB for a 500 MB result; `adf.match` of 46k → 30k vertices 6.6–8.1 s both ways
 //! (7.5–12.0 s in the slow phase), peak 554–632 → 413–498 MB. What it costs: every block is
-//! faulted in afresh, where the heap reused pages; a match of two 5k-vertex lions through
-//! this allocator (measured in the binary) took 0.3 s of system time against 0.1 s (130k page
-//! faults against 29k), which is why `adf match` keeps glibc's own policy.
+//! faulted in afresh, where the heap reused pages. `adf.match` of two 5k-vertex lions, three
+//! runs of three, alternating: 0.81–0.98 s a match against 0.69–0.80 s, peak 145–150 → 101 MB
+//! (407k page faults against 71k); in the binary the same pair took 0.3 s of system time
+//! against 0.1 s, which is why `adf match` keeps glibc's own policy there. Tried and not
+//! kept: huge pages from 2 MiB on 2 MiB-aligned blocks (314k faults, 0.79–1.05 s), blocks
+//! mapped from 1 MiB (more held after a solve), a cache of freed blocks (see b42a0a5).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 
