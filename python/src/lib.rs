@@ -520,20 +520,20 @@ fn labels(a: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<u32>> {
 #[pyfunction]
 #[pyo3(signature = (limit=None))]
 fn set_memory_limit(limit: Option<&Bound<'_, PyAny>>) -> PyResult<Option<u64>> {
+    // Python's None arrives as None.
     let bytes = match limit {
         None => None,
-        Some(v) if v.is_none() => None,
-        Some(v) => {
-            Some(match v.extract::<String>() {
-                Ok(text) => adf::eigen::parse_bytes(&text).map_err(PyValueError::new_err)?,
-                Err(_) => {
-                    let x: f64 = v.extract().map_err(|_| {
-                    PyTypeError::new_err("memory limit: expected bytes (a number), a size such as \"20G\", or None")
+        Some(v) => Some(match v.extract::<String>() {
+            Ok(text) => adf::eigen::parse_bytes(&text).map_err(PyValueError::new_err)?,
+            Err(_) => {
+                let x: f64 = v.extract().map_err(|_| {
+                    PyTypeError::new_err(
+                        "memory limit: expected bytes (a number), a size such as \"20G\", or None",
+                    )
                 })?;
-                    adf::eigen::parse_bytes(&format!("{x}")).map_err(PyValueError::new_err)?
-                }
-            })
-        }
+                adf::eigen::parse_bytes(&format!("{x}")).map_err(PyValueError::new_err)?
+            }
+        }),
     };
     adf::eigen::set_memory_limit(bytes);
     Ok(adf::eigen::memory_limit())

@@ -400,7 +400,8 @@ pub(crate) fn par_columns_mut(
     });
 }
 
-/// Fixes glibc's mmap threshold at its initial 128 KiB. glibc otherwise raises it each time a
+/// Fixes glibc's mmap threshold at its initial 128 KiB ([`crate::heap::DIRECT_BYTES`], where the
+/// Python extension's allocator maps blocks too). glibc otherwise raises it each time a
 /// large block is freed, after which freed factor and basis memory stays in the process's
 /// heap: about 0.3 GB of a sliced k = 1000 solve's peak on 163k vertices (measured with
 /// `MALLOC_MMAP_THRESHOLD_`). Process-wide, so the `adf` binary calls it at start; a library user may too (or
@@ -410,8 +411,8 @@ pub fn limit_heap_retention() {
     // SAFETY: mallopt only changes allocator parameters; called before any other thread
     // allocates in the binary, and harmless later.
     unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, 128 * 1024);
+        libc::mallopt(libc::M_MMAP_THRESHOLD, crate::heap::DIRECT_BYTES as i32);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, crate::heap::DIRECT_BYTES as i32);
     }
 }
 
