@@ -7,13 +7,14 @@ documentation gives: `preprocess(descr_type="WKS", subsample_step=2)`, `fit(K=30
 w_lap=0.1, w_dcomm=1, w_orient=1)`, `zoomout_refine(nit=16, step=5)`, `get_p2p`.
 
 Usage (a venv with pyfmaps, numpy and scipy; the release binary built):
-    python benches/match.py [--pairs N] [--skip-pyfm] [--oracle] [--adf target/release/adf]
+    python benches/match.py [--pairs N] [--only NAME] [--skip-pyfm] [--oracle [--oracle-k K]]
+        [--adf target/release/adf]
 It prints a table, the ratios and the machine (CPU model, SIMD level, cores).
 
 `--oracle` adds the bound of the route both methods take: the ground truth's own functional
-map (k = 100, cotangent Laplacian and lumped mass, scipy's eigsh) turned into a point map by
-the same nearest neighbours in the spectral embedding. No map refined at k = 100 and converted
-this way can be expected to score much below it.
+map (k = 100, or `--oracle-k K`; cotangent Laplacian and lumped mass, scipy's eigsh) turned
+into a point map by the same nearest neighbours in the spectral embedding. No map refined at
+k pairs and converted this way can be expected to score much below it.
 """
 
 from __future__ import annotations
@@ -144,7 +145,10 @@ def main() -> int:
     parser.add_argument("--pairs", type=int, default=0, help="only the first N pairs")
     parser.add_argument("--only", default="", help="only pairs whose name contains this")
     parser.add_argument("--skip-pyfm", action="store_true")
-    parser.add_argument("--oracle", action="store_true", help="add the k = 100 bound")
+    parser.add_argument("--oracle", action="store_true", help="add the bound (see above)")
+    parser.add_argument(
+        "--oracle-k", type=int, default=100, help="pairs of the bound's functional map"
+    )
     args = parser.parse_args()
     chosen = [p for p in pairs() if args.only in p[0]]
     if args.pairs:
@@ -163,11 +167,11 @@ def main() -> int:
                 row["pyfm"] = (score(args.adf, theirs, source, truth), t_pyfm)
             if args.oracle:
                 bound = Path(tmp) / "oracle.npy"
-                oracle_map(source, target, truth, bound)
+                oracle_map(source, target, truth, bound, k=args.oracle_k)
                 row["oracle"] = score(args.adf, bound, source, truth)["mean_error"]
             rows.append(row)
             print(format_row(row), flush=True)
-    print_summary(rows)
+    print_summary(rows, args.oracle_k)
     return 0
 
 
@@ -185,7 +189,7 @@ def format_row(row: dict) -> str:
     return out
 
 
-def print_summary(rows: list[dict]) -> None:
+def print_summary(rows: list[dict], oracle_k: int = 100) -> None:
     if not rows:
         return
     errors = [r["adf"][0]["mean_error"] for r in rows]
@@ -204,7 +208,7 @@ def print_summary(rows: list[dict]) -> None:
         )
     if "oracle" in rows[0]:
         bounds = [r["oracle"] for r in rows]
-        line += f"; the k = 100 bound: mean {np.mean(bounds):.4f} (worst {max(bounds):.4f})"
+        line += f"; the k = {oracle_k} bound: mean {np.mean(bounds):.4f} (worst {max(bounds):.4f})"
     print(line)
 
 
