@@ -46,12 +46,15 @@ fn dataset(dir: &Path) -> PathBuf {
     list
 }
 
+/// `adf batch --list LIST --out OUT`, to be given its steps and options.
+fn batch_command(list: &Path, out: &Path) -> Command {
+    let mut c = adf();
+    c.args(["batch", "--list"]).arg(list).arg("--out").arg(out);
+    c
+}
+
 fn batch(list: &Path, out: &Path, extra: &[&str]) -> (Option<i32>, Value) {
-    let o = adf()
-        .args(["batch", "--list"])
-        .arg(list)
-        .arg("--out")
-        .arg(out)
+    let o = batch_command(list, out)
         .args([
             "--steps",
             "field,segment",
@@ -192,11 +195,7 @@ fn a_killed_batch_resumes() {
     let dir = tempfile::tempdir().unwrap();
     let list = dataset(dir.path());
     let out = dir.path().join("out");
-    let mut child = adf()
-        .args(["batch", "--list"])
-        .arg(&list)
-        .arg("--out")
-        .arg(&out)
+    let mut child = batch_command(&list, &out)
         .args(["--steps", "field,segment", "--levels", "2", "--quiet"])
         .spawn()
         .unwrap();
@@ -244,11 +243,7 @@ fn batch_pictures_without_a_gpu_driver() {
     let list = dir.path().join("list.txt");
     std::fs::write(&list, names.join("\n")).unwrap();
     let out = dir.path().join("out");
-    let o = adf()
-        .args(["batch", "--list"])
-        .arg(&list)
-        .arg("--out")
-        .arg(&out)
+    let o = batch_command(&list, &out)
         .args([
             "--steps",
             "field,segment,render",
@@ -290,11 +285,7 @@ fn jobs_under_a_memory_limit_wait_for_each_other_instead_of_failing() {
     std::fs::write(&list, "a.obj\nb.obj\n").unwrap();
     let run = |out: &str, extra: &[&str]| {
         let out = dir.path().join(out);
-        let o = adf()
-            .args(["batch", "--list"])
-            .arg(&list)
-            .arg("--out")
-            .arg(&out)
+        let o = batch_command(&list, &out)
             .args(["--steps", "field", "--quiet"])
             .args(extra)
             .output()
