@@ -21,11 +21,11 @@ pub(super) struct Blocks {
     pub dim: usize,
     data: Vec<f32>,
     norms: Vec<f32>,
-    /// Each slot's squared norm over the first [`Blocks::head`] coordinates (infinity for
-    /// padding), for [`Prune`]'s bound.
-    head_norms: Vec<f32>,
-    /// Coordinates the pruned search takes first.
-    pub head: usize,
+    /// Each slot's squared norm over the first `cuts[c]` coordinates (infinity for padding),
+    /// for [`Prune`]'s bound: cut c's at `c · slots + slot`.
+    cut_norms: Vec<f32>,
+    /// Where a pruned search checks its bound ([`cuts`]).
+    pub cuts: Vec<usize>,
     /// The row of each slot (`u32::MAX` for padding).
     pub ids: Vec<u32>,
     /// Segment s's blocks are `start[s]..start[s + 1]`.
@@ -52,8 +52,9 @@ impl Blocks {
         let count = *start.last().unwrap();
         let mut data = vec![0f32; count * dim * LANES];
         let mut block_norms = vec![f32::INFINITY; count * LANES];
-        let mut head_norms = vec![f32::INFINITY; count * LANES];
-        let head = head_dims(dim);
+        let cuts = cuts(dim);
+        let slots = count * LANES;
+        let mut cut_norms = vec![f32::INFINITY; cuts.len() * slots];
         for (slot, &row) in ids.iter().enumerate() {
             if row == u32::MAX {
                 continue;
@@ -63,15 +64,18 @@ impl Blocks {
                 data[(b * dim + j) * LANES + l] = values[(row as usize, j)];
             }
             block_norms[slot] = norms[row as usize];
-            head_norms[slot] =
-                super::squared_norm((0..head).map(|j| f64::from(values[(row as usize, j)]))) as f32;
+            for (c, &cut) in cuts.iter().enumerate() {
+                cut_norms[c * slots + slot] =
+                    super::squared_norm((0..cut).map(|j| f64::from(values[(row as usize, j)])))
+                        as f32;
+            }
         }
         Blocks {
             dim,
             data,
             norms: block_norms,
-            head_norms,
-            head,
+            cut_norms,
+            cuts,
             ids,
             start,
         }
@@ -83,21 +87,28 @@ impl Blocks {
     }
 }
 
-/// The coordinates a pruned search takes first: a quarter of them (at least 8, a multiple
-/// of 4). Simulated in numpy on ZoomOut's steps (lion pose07, seeded by the previous step's
-/// map), a quarter left 16–24% of the blocks to finish at 60–95 coordinates, 42–49% of the
-/// products in all (a sixth or a third of them: more products or less pruning).
-pub(super) fn head_dims(dim: usize) -> usize {
-    (dim.div_ceil(4).next_multiple_of(4)).max(8).min(dim)
+/// The numbers of leading coordinates after which a pruned search checks whether a block can
+/// still hold a query's nearest point: an eighth of them (at least 8, a multiple of 4), then
+/// twice as many, and so on below `dim`. Each check costs about an eighth of 8 coordinates'
+/// products; each leaves the blocks that the partial distance already rules out. Simulated
+/// in numpy on ZoomOut's steps (lion pose07 at 40–100 coordinates, the limit the previous
+/// map's value), a single check at a quarter computed 40–50% of the products, checks at an
+/// eighth, a quarter and a half 28–34%, a check every 8 coordinates 22–27%.
+pub(super) fn cuts(dim: usize) -> Vec<usize> {
+    let first = dim.div_ceil(8).next_multiple_of(4).max(8);
+    std::iter::successors(Some(first), |&c| Some(2 * c))
+        .take_while(|&c| c < dim)
+        .collect()
 }
 
 /// What a search may skip: a block of points none of whose lower bounds
-/// `‖q_h − p_h‖² − ‖q‖² ≤ ‖p‖² − 2q·p` (over the head `h` of the coordinates, [`head_dims`])
-/// falls below its query's limit — the least value found so far, or the seed's, plus
+/// `‖q_h − p_h‖² − ‖q‖² ≤ ‖p‖² − 2q·p` (over the leading coordinates `h` up to a cut,
+/// [`cuts`]) falls below its query's limit — the least value found so far, or the seed's, plus
 /// `margin` for the f32 rounding of both — holds no nearer point and no tie, so its other
 /// coordinates are not multiplied.
 pub(super) struct Prune<'a> {
-    /// Per query: `‖q_h‖² − ‖q‖²`.
+    /// Per query and cut c (at `query · cuts + c`): `‖q_h‖² − ‖q‖²` over the cut's
+    /// coordinates.
     pub offset: &'a [f32],
     /// Per query: a value some point reaches (its seed's), plus the margin; infinity when
     /// none is known.
@@ -111,8 +122,8 @@ pub(super) struct Prune<'a> {
 /// `‖p‖² − 2q·p`, `slot` the point's slot in the blocks. Among equal values the lowest slot
 /// wins, whatever the order the ranges come in.
 ///
-/// With `prune`, blocks that cannot hold a query's nearest point are left after their head
-/// coordinates ([`Prune`]); the result is the same.
+/// With `prune`, blocks that cannot hold a query's nearest point are left at the first cut
+/// that shows it ([`Prune`]); the result is the same.
 pub(super) fn fold_nearest(
     kernel: Simd,
     queries: &[f32],
@@ -126,7 +137,8 @@ pub(super) fn fold_nearest(
     assert_eq!(best.len(), slot.len());
     assert!(range.end <= blocks.count());
     if let Some(p) = prune {
-        assert!(p.offset.len() == best.len() && p.seed_limit.len() == best.len());
+        assert_eq!(p.offset.len(), best.len() * blocks.cuts.len());
+        assert_eq!(p.seed_limit.len(), best.len());
         assert_eq!(p.margin.len(), best.len());
     }
     match kernel {
@@ -176,22 +188,29 @@ fn group<'a>(
 }
 
 /// Per query of the group at `s0` (the last repeated where fewer remain): its limit (the
-/// seed's, or its best so far plus the margin) and its offset; no pruning without `prune`.
+/// seed's, or its best so far plus the margin) and its margin, and into `offset` its
+/// offsets at the `cuts` cuts, cut by cut (`c · Q + s`); no pruning without `prune`.
 fn limits<const Q: usize>(
     prune: Option<&Prune>,
     best: &[f32],
     s0: usize,
-) -> ([f32; Q], [f32; Q], [f32; Q]) {
-    let (mut limit, mut offset, mut margin) = ([f32::INFINITY; Q], [0f32; Q], [0f32; Q]);
+    cuts: usize,
+    offset: &mut Vec<f32>,
+) -> ([f32; Q], [f32; Q]) {
+    let (mut limit, mut margin) = ([f32::INFINITY; Q], [0f32; Q]);
+    offset.clear();
+    offset.resize(cuts * Q, 0.0);
     if let Some(p) = prune {
         for s in 0..Q {
             let i = (s0 + s).min(best.len() - 1);
             margin[s] = p.margin[i];
             limit[s] = p.seed_limit[i].min(best[i] + margin[s]);
-            offset[s] = p.offset[i];
+            for c in 0..cuts {
+                offset[c * Q + s] = p.offset[i * cuts + c];
+            }
         }
     }
-    (limit, offset, margin)
+    (limit, margin)
 }
 
 /// Folds one query's lanes into its running best (lowest slot among equal values).
@@ -218,8 +237,9 @@ fn avx512(
     // 8 queries: 8 accumulators, a block load shared by 8 FMAs.
     const Q: usize = 8;
     let dim = blocks.dim;
-    let head = if prune.is_some() { blocks.head } else { dim };
-    let mut pad = Vec::new();
+    let cuts: &[usize] = if prune.is_some() { &blocks.cuts } else { &[] };
+    let slots = blocks.count() * LANES;
+    let (mut pad, mut offset) = (Vec::new(), Vec::new());
     let lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
     let products = |acc: &mut [__m512; Q], q: &[f32], data: &[f32], j: usize| {
         // SAFETY: j < dim, so the 16 floats at j·16 lie in the block's slice.
@@ -230,33 +250,37 @@ fn avx512(
     };
     for s0 in (0..best.len()).step_by(Q) {
         let q = group(queries, dim, s0, Q, &mut pad);
-        let (mut limit, offset, margin) = limits::<Q>(prune, best, s0);
+        let (mut limit, margin) = limits::<Q>(prune, best, s0, cuts.len(), &mut offset);
         let mut value = [_mm512_set1_ps(f32::INFINITY); Q];
         let mut at = [_mm512_set1_epi32(-1); Q];
-        for b in range.clone() {
+        'blocks: for b in range.clone() {
             let data = &blocks.data[b * dim * LANES..(b + 1) * dim * LANES];
             let mut acc = [_mm512_setzero_ps(); Q];
-            for j in 0..head {
-                products(&mut acc, q, data, j);
-            }
-            if head < dim {
-                // SAFETY: 16 head norms.
-                let hn = unsafe { _mm512_loadu_ps(blocks.head_norms[b * LANES..].as_ptr()) };
+            let mut j = 0;
+            for (c, &cut) in cuts.iter().enumerate() {
+                while j < cut {
+                    products(&mut acc, q, data, j);
+                    j += 1;
+                }
+                // SAFETY: the block's 16 norms at this cut.
+                let hn =
+                    unsafe { _mm512_loadu_ps(blocks.cut_norms[c * slots + b * LANES..].as_ptr()) };
                 let mut open = 0u16;
                 for s in 0..Q {
                     let lb = _mm512_fnmadd_ps(
                         _mm512_set1_ps(2.0),
                         acc[s],
-                        _mm512_add_ps(hn, _mm512_set1_ps(offset[s])),
+                        _mm512_add_ps(hn, _mm512_set1_ps(offset[c * Q + s])),
                     );
                     open |= _mm512_cmp_ps_mask(lb, _mm512_set1_ps(limit[s]), _CMP_LT_OQ);
                 }
                 if open == 0 {
-                    continue;
+                    continue 'blocks;
                 }
             }
-            for j in head..dim {
+            while j < dim {
                 products(&mut acc, q, data, j);
+                j += 1;
             }
             let norms = &blocks.norms[b * LANES..(b + 1) * LANES];
             // SAFETY: 16 norms.
@@ -267,7 +291,7 @@ fn avx512(
                 let better = _mm512_cmp_ps_mask(d, value[s], _CMP_LT_OQ);
                 value[s] = _mm512_mask_mov_ps(value[s], better, d);
                 at[s] = _mm512_mask_mov_epi32(at[s], better, slots);
-                if head < dim {
+                if !cuts.is_empty() {
                     limit[s] = limit[s].min(_mm512_reduce_min_ps(value[s]) + margin[s]);
                 }
             }
@@ -299,8 +323,9 @@ fn avx2(
     // FMAs.
     const Q: usize = 4;
     let dim = blocks.dim;
-    let head = if prune.is_some() { blocks.head } else { dim };
-    let mut pad = Vec::new();
+    let cuts: &[usize] = if prune.is_some() { &blocks.cuts } else { &[] };
+    let slots = blocks.count() * LANES;
+    let (mut pad, mut offset) = (Vec::new(), Vec::new());
     let lanes = [
         _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
         _mm256_setr_epi32(8, 9, 10, 11, 12, 13, 14, 15),
@@ -319,37 +344,41 @@ fn avx2(
     };
     for s0 in (0..best.len()).step_by(Q) {
         let q = group(queries, dim, s0, Q, &mut pad);
-        let (mut limit, offset, margin) = limits::<Q>(prune, best, s0);
+        let (mut limit, margin) = limits::<Q>(prune, best, s0, cuts.len(), &mut offset);
         let mut value = [[_mm256_set1_ps(f32::INFINITY); 2]; Q];
         let mut at = [[_mm256_set1_epi32(-1); 2]; Q];
-        for b in range.clone() {
+        'blocks: for b in range.clone() {
             let data = &blocks.data[b * dim * LANES..(b + 1) * dim * LANES];
             let mut acc = [[_mm256_setzero_ps(); 2]; Q];
-            for j in 0..head {
-                products(&mut acc, q, data, j);
-            }
-            if head < dim {
+            let mut j = 0;
+            for (c, &cut) in cuts.iter().enumerate() {
+                while j < cut {
+                    products(&mut acc, q, data, j);
+                    j += 1;
+                }
                 let mut open = 0;
                 for h in 0..2 {
-                    let hn = &blocks.head_norms[b * LANES + 8 * h..b * LANES + 8 * h + 8];
-                    // SAFETY: 8 head norms.
+                    let at = c * slots + b * LANES + 8 * h;
+                    let hn = &blocks.cut_norms[at..at + 8];
+                    // SAFETY: 8 norms at this cut.
                     let hn = unsafe { _mm256_loadu_ps(hn.as_ptr()) };
                     for (s, acc) in acc.iter().enumerate() {
                         let lb = _mm256_fnmadd_ps(
                             _mm256_set1_ps(2.0),
                             acc[h],
-                            _mm256_add_ps(hn, _mm256_set1_ps(offset[s])),
+                            _mm256_add_ps(hn, _mm256_set1_ps(offset[c * Q + s])),
                         );
                         let below = _mm256_cmp_ps::<_CMP_LT_OQ>(lb, _mm256_set1_ps(limit[s]));
                         open |= _mm256_movemask_ps(below);
                     }
                 }
                 if open == 0 {
-                    continue;
+                    continue 'blocks;
                 }
             }
-            for j in head..dim {
+            while j < dim {
                 products(&mut acc, q, data, j);
+                j += 1;
             }
             let first = _mm256_set1_epi32((b * LANES) as i32);
             for h in 0..2 {
@@ -368,7 +397,7 @@ fn avx2(
                     ));
                 }
             }
-            if head < dim {
+            if !cuts.is_empty() {
                 for s in 0..Q {
                     let (mut v, both) = ([0f32; 8], _mm256_min_ps(value[s][0], value[s][1]));
                     // SAFETY: an 8-element array.

@@ -189,7 +189,7 @@ fn brute_force_ordered(kernel: Simd, q: &Rows, p: &Rows, seeds: Option<&[u32]>) 
     let (nq, dim) = (q.len(), q.values.ncols());
     let blocks = Blocks::new(p.values.as_ref(), &p.norms, std::iter::once(0..p.len()));
     let rows = q.row_major();
-    let bounds = seeds.map(|s| Bounds::new(q, p, &rows, blocks.head, s));
+    let bounds = seeds.map(|s| Bounds::new(q, p, &rows, &blocks.cuts, s));
     let mut out = vec![0u32; nq];
     let per = nq.div_ceil(threads(nq.div_ceil(QUERY_TILE)));
     // Points a chunk at a time, small enough to stay in L2 while all of a thread's queries
@@ -225,8 +225,8 @@ fn brute_force_ordered(kernel: Simd, q: &Rows, p: &Rows, seeds: Option<&[u32]>) 
     out
 }
 
-/// Each query's [`Prune`] terms: its head norm less its norm, its seed's value plus the
-/// rounding margin, the margin.
+/// Each query's [`Prune`] terms: its norms up to each cut less its norm, its seed's value
+/// plus the rounding margin, the margin.
 struct Bounds {
     offset: Vec<f32>,
     seed_limit: Vec<f32>,
@@ -234,14 +234,16 @@ struct Bounds {
 }
 
 impl Bounds {
-    fn new(q: &Rows, p: &Rows, rows: &[f32], head: usize, seeds: &[u32]) -> Bounds {
+    fn new(q: &Rows, p: &Rows, rows: &[f32], cuts: &[usize], seeds: &[u32]) -> Bounds {
         let dim = q.values.ncols();
         let largest = p.norms.iter().copied().fold(0f32, f32::max);
         let (mut offset, mut seed_limit, mut margin) = (Vec::new(), Vec::new(), Vec::new());
         for (i, &seed) in seeds.iter().enumerate() {
             let row = &rows[i * dim..(i + 1) * dim];
-            let head_norm = squared_norm(row[..head].iter().map(|&x| f64::from(x)));
-            offset.push((head_norm - f64::from(q.norms[i])) as f32);
+            for &cut in cuts {
+                let head_norm = squared_norm(row[..cut].iter().map(|&x| f64::from(x)));
+                offset.push((head_norm - f64::from(q.norms[i])) as f32);
+            }
             // Both the bound and the values it is held against are f32 sums of d products:
             // four times the rounding allowance of a distance, on the largest norms.
             let m = 4.0 * ROUNDING * (q.norms[i] + largest);
@@ -260,8 +262,9 @@ impl Bounds {
     }
 
     fn part(&self, range: std::ops::Range<usize>) -> Prune<'_> {
+        let cuts = self.offset.len() / self.margin.len().max(1);
         Prune {
-            offset: &self.offset[range.clone()],
+            offset: &self.offset[range.start * cuts..range.end * cuts],
             seed_limit: &self.seed_limit[range.clone()],
             margin: &self.margin[range],
         }
@@ -645,6 +648,15 @@ mod tests {
     }
 
     #[test]
+    fn cuts_start_at_an_eighth_and_double_below_the_dimension() {
+        assert_eq!(kernel::cuts(4), Vec::<usize>::new());
+        assert_eq!(kernel::cuts(8), Vec::<usize>::new());
+        assert_eq!(kernel::cuts(9), vec![8]);
+        assert_eq!(kernel::cuts(40), vec![8, 16, 32]);
+        assert_eq!(kernel::cuts(100), vec![16, 32, 64]);
+    }
+
+    #[test]
     fn brute_force_finds_the_nearest_point_with_every_kernel() {
         // Sizes that leave partial tiles, blocks, query groups and chunks, under the
         // clustered search's minimum; a point repeated to check ties go to the lower index.
@@ -671,8 +683,9 @@ mod tests {
 
     /// Seeds only bound the search: with good seeds (the answer itself), bad ones (the
     /// farthest point) or random ones, every fused kernel finds exactly what it finds
-    /// unseeded, ties included (a point repeated), on an embedding-like surface at
-    /// dimensions with a head of 8 up to 24 (pruning too much, by a limit 1 lower, fails it).
+    /// unseeded, ties included (a point repeated), on an embedding-like surface at 9, 40 and
+    /// 95 dimensions (cuts at 8; 8, 16, 32; 12, 24, 48); pruning too much — by a limit 1
+    /// lower, or at the last cut only by one 0.1 lower — fails it.
     #[test]
     fn seeded_searches_find_what_unseeded_ones_find() {
         let mut random = SplitMix64(23);
