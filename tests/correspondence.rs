@@ -97,6 +97,77 @@ fn a_moved_scaled_renumbered_target_matches_as_well() {
     );
 }
 
+/// Beyond the lion: a symmetric shape of another class (homer) against a copy made as another
+/// scan would differ — subdivided (4× the vertices), Gaussian noise of 0.1 × each vertex's
+/// mean edge length per coordinate, rotated, ×7, renumbered; the truth of a copy's vertex the
+/// original vertex nearest to it before the noise. Measured 0.0058 with 0.5% flips
+/// (`benches/match_copies.py` runs every shape this way).
+#[test]
+fn a_noisy_finer_copy_of_another_symmetric_shape_matches_without_a_flip() {
+    let source = load("meshes/shapes/homer.obj");
+    let fine = adf::mesh::subdivided(&source, 1);
+    let n = fine.num_vertices();
+    let truth: Vec<i64> = fine
+        .positions
+        .iter()
+        .map(|p| {
+            let d = |q: &[f64; 3]| (0..3).map(|i| (p[i] - q[i]).powi(2)).sum::<f64>();
+            (0..source.num_vertices())
+                .min_by(|&a, &b| d(&source.positions[a]).total_cmp(&d(&source.positions[b])))
+                .unwrap() as i64
+        })
+        .collect();
+    let mut edge_sum = vec![0.0; n];
+    let mut edge_count = vec![0usize; n];
+    for f in &fine.faces {
+        for e in 0..3 {
+            let (a, b) = (f[e] as usize, f[(e + 1) % 3] as usize);
+            let (p, q) = (fine.positions[a], fine.positions[b]);
+            let length = (0..3).map(|i| (p[i] - q[i]).powi(2)).sum::<f64>().sqrt();
+            for v in [a, b] {
+                edge_sum[v] += length;
+                edge_count[v] += 1;
+            }
+        }
+    }
+    // Gaussian noise by Box–Muller from a SplitMix64 stream (reproducible).
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut uniform = || {
+        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut gaussian = || {
+        let (u, v) = (uniform().max(1e-300), uniform());
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    };
+    let (c, s) = (0.9f64.cos(), 0.9f64.sin());
+    let order: Vec<usize> = (0..n).map(|i| (i * 7919) % n).collect();
+    assert_eq!(gcd(7919, n), 1);
+    let mut positions = vec![[0.0; 3]; n];
+    let mut gt = vec![0i64; n];
+    for (i, p) in fine.positions.iter().enumerate() {
+        let sigma = 0.1 * edge_sum[i] / edge_count[i] as f64;
+        let p = p.map(|x| x + sigma * gaussian());
+        let r = [c * p[0] + s * p[2], p[1], -s * p[0] + c * p[2]];
+        let r = [c * r[0] - s * r[1], s * r[0] + c * r[1], r[2]];
+        positions[order[i]] = r.map(|x| 7.0 * x + 2.0);
+        gt[order[i]] = truth[i];
+    }
+    let faces = fine
+        .faces
+        .iter()
+        .map(|f| f.map(|v| order[v as usize] as u32))
+        .collect();
+    let copy = TriMesh::new(positions, faces, "noisy copy").unwrap();
+    let (error, flips) = error_of(&source, &copy, Some(&gt));
+    eprintln!("homer against its noisy, finer copy: mean error {error:.4}, flips {flips:?}");
+    assert!(error < 0.015, "mean error {error}");
+    assert!(flips.unwrap() < 0.03, "flips {flips:?}");
+}
+
 fn gcd(a: usize, b: usize) -> usize {
     if b == 0 { a } else { gcd(b, a % b) }
 }
