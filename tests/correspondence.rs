@@ -78,12 +78,7 @@ fn a_moved_scaled_renumbered_target_matches_as_well() {
         let r = [r[0], c * r[1] - s * r[2], s * r[1] + c * r[2]];
         positions[order[i]] = [100.0 * r[0] + 3.0, 100.0 * r[1] - 7.0, 100.0 * r[2] + 1.0];
     }
-    let faces = target
-        .faces
-        .iter()
-        .map(|f| f.map(|v| order[v as usize] as u32))
-        .collect();
-    let moved = TriMesh::new(positions, faces, "moved").unwrap();
+    let moved = TriMesh::new(positions, renumbered(&target.faces, &order), "moved").unwrap();
     // Truth for the moved copy: its vertex order[i] is the source's vertex i.
     let mut gt = vec![0i64; n];
     for (i, &o) in order.iter().enumerate() {
@@ -156,16 +151,19 @@ fn a_noisy_finer_copy_of_another_symmetric_shape_matches_without_a_flip() {
         positions[order[i]] = r.map(|x| 7.0 * x + 2.0);
         gt[order[i]] = truth[i];
     }
-    let faces = fine
-        .faces
-        .iter()
-        .map(|f| f.map(|v| order[v as usize] as u32))
-        .collect();
-    let copy = TriMesh::new(positions, faces, "noisy copy").unwrap();
+    let copy = TriMesh::new(positions, renumbered(&fine.faces, &order), "noisy copy").unwrap();
     let (error, flips) = error_of(&source, &copy, Some(&gt));
     eprintln!("homer against its noisy, finer copy: mean error {error:.4}, flips {flips:?}");
     assert!(error < 0.015, "mean error {error}");
     assert!(flips.unwrap() < 0.03, "flips {flips:?}");
+}
+
+/// Faces with vertex v renamed `order[v]`.
+fn renumbered(faces: &[[u32; 3]], order: &[usize]) -> Vec<[u32; 3]> {
+    faces
+        .iter()
+        .map(|f| f.map(|v| order[v as usize] as u32))
+        .collect()
 }
 
 fn gcd(a: usize, b: usize) -> usize {

@@ -228,6 +228,8 @@ fn brute_force_ordered(kernel: Simd, q: &Rows, p: &Rows, seeds: Option<&[u32]>) 
 /// Each query's [`Prune`] terms: its norms up to each cut less its norm, its seed's value
 /// plus the rounding margin, the margin.
 struct Bounds {
+    /// Offsets per query: one per cut.
+    cuts: usize,
     offset: Vec<f32>,
     seed_limit: Vec<f32>,
     margin: Vec<f32>,
@@ -255,6 +257,7 @@ impl Bounds {
             margin.push(m);
         }
         Bounds {
+            cuts: cuts.len(),
             offset,
             seed_limit,
             margin,
@@ -262,9 +265,8 @@ impl Bounds {
     }
 
     fn part(&self, range: std::ops::Range<usize>) -> Prune<'_> {
-        let cuts = self.offset.len() / self.margin.len().max(1);
         Prune {
-            offset: &self.offset[range.start * cuts..range.end * cuts],
+            offset: &self.offset[range.start * self.cuts..range.end * self.cuts],
             seed_limit: &self.seed_limit[range.clone()],
             margin: &self.margin[range],
         }
