@@ -4,7 +4,7 @@
 //! The CLI and the Python module are thin layers over these calls, so that nothing is
 //! computed differently in one than in the other: [`Settings`] holds the solver and input
 //! choices (validated here, not in a front end), [`prepare`] makes a loaded mesh analysable,
-//! and [`eigen`], [`fields`], [`skeleton`] and [`eigsh`] run the stages and assemble what
+//! and [`eigen()`], [`fields`], [`skeleton()`] and [`eigsh`] run the stages and assemble what
 //! the CLI prints as `--json` and what Python returns as details.
 //!
 //! ```

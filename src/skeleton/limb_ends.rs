@@ -4,7 +4,7 @@
 use super::structure::*;
 
 impl Structure {
-    /// Beyond the paper ([`LimbEnds::Tip`]): an improvement joint that is the upper end of
+    /// Beyond the paper ([`super::LimbEnds::Tip`]): an improvement joint that is the upper end of
     /// exactly one bone is the top of a protrusion whose maxima (toes, a mane) lie within ε
     /// of each other — detail below the scale, not a branching. It becomes that bone's tip,
     /// at its highest vertex in the bone's level, and its area the end of the bone. Whether

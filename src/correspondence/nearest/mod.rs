@@ -13,7 +13,7 @@
 //! The products are f32 (twice the f64 rate; ranking neighbours needs no more: the
 //! coordinates are O(1) and ties closer than 1e-6 are arbitrary either way), and every bound
 //! is widened by the products' rounding, so rounding never prunes a nearer point. They run in
-//! fused AVX-512 or AVX2 kernels ([`kernel`]) where the CPU has one, else as tiles of faer
+//! fused AVX-512 or AVX2 kernels (the private `kernel` module) where the CPU has one, else as tiles of faer
 //! products scanned for their minima.
 
 mod kernel;

@@ -112,7 +112,7 @@ impl ShiftedFactor {
             })
     }
 
-    /// [`Self::new`] with the symbolic factor of [`Self::analyse`].
+    /// `new` (a test-only constructor) with the symbolic factor of [`Self::analyse`].
     pub(crate) fn with_symbolic(
         op: &LaplaceBeltrami,
         symbolic: &SymbolicCholesky<usize>,

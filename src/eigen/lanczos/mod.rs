@@ -292,7 +292,7 @@ impl<'a> ShiftInvertLanczos<'a> {
     }
 
     /// `x ← K⁻¹x`: groups of up to 8 columns on separate threads share the read-only factor
-    /// ([`ColumnFactor::solve_in_place`]).
+    /// ([`crate::eigen::base::trisolve::ColumnFactor::solve_in_place`]).
     fn solve_in_place(&self, out: MatMut<'_, f64>) {
         let factor = self.factor.as_ref().expect("iterative path has a factor");
         factor.solve_in_place(out, self.solve_threads());
