@@ -89,18 +89,39 @@ struct Rows {
 
 impl Rows {
     fn new(m: MatRef<'_, f64>) -> Rows {
-        let values = Mat::<f32>::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] as f32);
-        let norms = (0..m.nrows())
-            .map(|i| squared_norm((0..m.ncols()).map(|j| m[(i, j)])) as f32)
-            .collect();
-        Rows { values, norms }
+        // Column by column, as the matrices are stored; each row's squared norm summed in f64
+        // over its coordinates in order, as [`squared_norm`] sums (every bound is taken from
+        // these norms; 0.034 → 0.021 s of a lion match's searches against element by element).
+        let mut values = Mat::<f32>::zeros(m.nrows(), m.ncols());
+        let mut norms = vec![0f64; m.nrows()];
+        for j in 0..m.ncols() {
+            for ((v, &x), norm) in values
+                .col_mut(j)
+                .iter_mut()
+                .zip(m.col(j).iter())
+                .zip(&mut norms)
+            {
+                *v = x as f32;
+                *norm += x.powi(2);
+            }
+        }
+        Rows {
+            values,
+            norms: norms.into_iter().map(|x| x as f32).collect(),
+        }
     }
 
     fn from_f32(values: Mat<f32>) -> Rows {
-        let norms = (0..values.nrows())
-            .map(|i| squared_norm((0..values.ncols()).map(|j| f64::from(values[(i, j)]))) as f32)
-            .collect();
-        Rows { values, norms }
+        let mut norms = vec![0f64; values.nrows()];
+        for j in 0..values.ncols() {
+            for (&x, norm) in values.col(j).iter().zip(&mut norms) {
+                *norm += f64::from(x).powi(2);
+            }
+        }
+        Rows {
+            values,
+            norms: norms.into_iter().map(|x| x as f32).collect(),
+        }
     }
 
     /// The rows `order[i]`, in that order.
