@@ -4,10 +4,10 @@ copy of itself made the way scans of one object differ.
 The copy is subdivided once (4× the vertices, a different triangulation), each vertex moved
 by Gaussian noise of `--noise` × its mean edge length in each coordinate (the usual protocol;
 default 0.1), rotated at random, scaled ×7 (`--scale`), shifted and renumbered. The truth of
-a copy's vertex is the original vertex nearest to it before the noise (a subdivided vertex keeps its
-place, a new one sits on an edge's midpoint). Unlike the development pairs this covers shapes
-of other classes (humans, animals, a hand, a CAD part) and the orientation decision on each
-symmetric one; what it does not cover is a change of pose or of body.
+a copy's vertex is the original vertex nearest to it before the noise (a subdivided vertex
+keeps its place, a new one sits on an edge's midpoint). Unlike the development pairs this
+covers shapes of other classes (humans, animals, a hand, a CAD part) and the orientation
+decision on each symmetric one; what it does not cover is a change of pose or of body.
 
 Usage (a venv with numpy and scipy, the release binary built; `--pyfm` needs pyfmaps and takes
 9–22 s a pair of 11k–25k target vertices here, minutes on the largest):

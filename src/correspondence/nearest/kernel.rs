@@ -64,10 +64,12 @@ impl Blocks {
                 data[(b * dim + j) * LANES + l] = values[(row as usize, j)];
             }
             block_norms[slot] = norms[row as usize];
-            for (c, &cut) in cuts.iter().enumerate() {
-                cut_norms[c * slots + slot] =
-                    super::squared_norm((0..cut).map(|j| f64::from(values[(row as usize, j)])))
-                        as f32;
+            let row_values = (0..dim).map(|j| f64::from(values[(row as usize, j)]));
+            for (c, norm) in super::squared_norms_at(row_values, &cuts)
+                .into_iter()
+                .enumerate()
+            {
+                cut_norms[c * slots + slot] = norm as f32;
             }
         }
         Blocks {

@@ -13,8 +13,8 @@
 //! The products are f32 (twice the f64 rate; ranking neighbours needs no more: the
 //! coordinates are O(1) and ties closer than 1e-6 are arbitrary either way), and every bound
 //! is widened by the products' rounding, so rounding never prunes a nearer point. They run in
-//! fused AVX-512 or AVX2 kernels (the private `kernel` module) where the CPU has one, else as tiles of faer
-//! products scanned for their minima.
+//! fused AVX-512 or AVX2 kernels (the private `kernel` module) where the CPU has one, else
+//! as tiles of faer products scanned for their minima.
 
 mod kernel;
 
@@ -89,39 +89,21 @@ struct Rows {
 
 impl Rows {
     fn new(m: MatRef<'_, f64>) -> Rows {
-        // Column by column, as the matrices are stored; each row's squared norm summed in f64
-        // over its coordinates in order, as [`squared_norm`] sums (every bound is taken from
-        // these norms; 0.034 → 0.021 s of a lion match's searches against element by element).
         let mut values = Mat::<f32>::zeros(m.nrows(), m.ncols());
-        let mut norms = vec![0f64; m.nrows()];
         for j in 0..m.ncols() {
-            for ((v, &x), norm) in values
-                .col_mut(j)
-                .iter_mut()
-                .zip(m.col(j).iter())
-                .zip(&mut norms)
-            {
+            for (v, &x) in values.col_mut(j).iter_mut().zip(m.col(j).iter()) {
                 *v = x as f32;
-                *norm += x.powi(2);
             }
         }
         Rows {
             values,
-            norms: norms.into_iter().map(|x| x as f32).collect(),
+            norms: squared_row_norms(m),
         }
     }
 
     fn from_f32(values: Mat<f32>) -> Rows {
-        let mut norms = vec![0f64; values.nrows()];
-        for j in 0..values.ncols() {
-            for (&x, norm) in values.col(j).iter().zip(&mut norms) {
-                *norm += f64::from(x).powi(2);
-            }
-        }
-        Rows {
-            values,
-            norms: norms.into_iter().map(|x| x as f32).collect(),
-        }
+        let norms = squared_row_norms(values.as_ref());
+        Rows { values, norms }
     }
 
     /// The rows `order[i]`, in that order.
@@ -157,9 +139,32 @@ impl Rows {
     }
 }
 
-/// `Σ x²`, summed in f64 in the order given (the norms every bound is taken from).
-fn squared_norm(values: impl Iterator<Item = f64>) -> f64 {
-    values.map(|x| x.powi(2)).sum()
+/// Each row's `Σ x²`, summed in f64 over its coordinates in order (the norms every bound is
+/// taken from), column by column as the matrix is stored (element by element across the
+/// columns took 0.034 s of a lion match's searches, this 0.021 s).
+fn squared_row_norms<T: Copy + Into<f64>>(m: MatRef<'_, T>) -> Vec<f32> {
+    let mut norms = vec![0f64; m.nrows()];
+    for j in 0..m.ncols() {
+        for (&x, norm) in m.col(j).iter().zip(&mut norms) {
+            *norm += x.into().powi(2);
+        }
+    }
+    norms.into_iter().map(|x| x as f32).collect()
+}
+
+/// `Σ x²` of the first `cuts[c]` of `values` for each cut (ascending), summed in f64 in
+/// order: one running sum, read at each cut.
+fn squared_norms_at(mut values: impl Iterator<Item = f64>, cuts: &[usize]) -> Vec<f64> {
+    let (mut sum, mut taken) = (0.0, 0);
+    cuts.iter()
+        .map(|&cut| {
+            for x in values.by_ref().take(cut - taken) {
+                sum += x.powi(2);
+            }
+            taken = cut;
+            sum
+        })
+        .collect()
 }
 
 /// Threads for `tasks` pieces of work: the cores this thread may use (all, or the cap a
@@ -263,8 +268,7 @@ impl Bounds {
         let (mut offset, mut seed_limit, mut margin) = (Vec::new(), Vec::new(), Vec::new());
         for (i, &seed) in seeds.iter().enumerate() {
             let row = &rows[i * dim..(i + 1) * dim];
-            for &cut in cuts {
-                let head_norm = squared_norm(row[..cut].iter().map(|&x| f64::from(x)));
+            for head_norm in squared_norms_at(row.iter().map(|&x| f64::from(x)), cuts) {
                 offset.push((head_norm - f64::from(q.norms[i])) as f32);
             }
             // Both the bound and the values it is held against are f32 sums of d products:
