@@ -285,6 +285,7 @@ fn shapes_prepared_side_by_side_equal_shapes_prepared_alone() {
         let got = side_by_side.as_ref().unwrap();
         assert_eq!(got.basis.values, expected.basis.values);
         assert_eq!(got.landmarks.vertices, expected.landmarks.vertices);
+        assert_eq!(got.landmarks.distances, expected.landmarks.distances);
         assert_eq!(got.spread, expected.spread);
         assert!(got.descriptors == expected.descriptors);
     }
