@@ -111,6 +111,23 @@ pub(crate) fn band_peak_bytes(n: usize, factor_entries: usize, plan: BandPlan) -
     (FACTORISING_BYTES_PER_ENTRY * factor).max(FACTOR_BYTES_PER_ENTRY * factor + beside)
 }
 
+/// The peak a sliced solve reaches beyond what the process held with `jobs` slices at a
+/// time: the result's k columns of n values and, per slice being solved, its basis of
+/// `basis_columns` and its factor while it is made (the factorisation's peak, the larger
+/// of the two stages; the counts before the solves factorise as many at a time, without
+/// the result or the bases).
+pub(crate) fn sliced_peak_bytes(
+    n: usize,
+    k: usize,
+    factor_entries: usize,
+    basis_columns: usize,
+    jobs: usize,
+) -> f64 {
+    let column = 8.0 * n as f64;
+    let factor = FACTORISING_BYTES_PER_ENTRY * factor_entries as f64;
+    column * k as f64 + jobs as f64 * (column * basis_columns as f64 + factor)
+}
+
 /// The memory this process may still take, in bytes: Linux's `MemAvailable`, or less where
 /// the process's control group (a Slurm job's `--mem`, a container's limit) leaves less
 /// (None off Linux). `MemAvailable` counts the whole machine, so a job on a shared node

@@ -24,7 +24,11 @@
 //! each slice is one job given its interval.
 
 use super::base::columns::{mass_apply, permute_columns, restart_in_place, sorted_pairs};
-use super::base::machine::{available_cores, check_solve_memory, parallelism, with_threads};
+use super::base::ledger::{changes_seen, reserve, turn_to_plan, wait_for_change};
+use super::base::machine::{
+    available_bytes, available_cores, check_solve_memory, parallelism, sliced_peak_bytes,
+    with_threads,
+};
 use super::base::residual::{residual_parts, scaled_residual, second_value, stiffness_apply};
 use super::base::shifted::ShiftedFactor;
 use super::base::small_eigen::sym_eig_desc;
@@ -71,6 +75,41 @@ fn slice_pairs(options: &EigenOptions) -> usize {
 /// convergence of the owned pairs nearest the interval's ends (and need not converge).
 fn guard(pairs: usize) -> usize {
     (pairs / 4).max(12)
+}
+
+/// Columns of n values a slice of `pairs` pairs takes: its basis of three times its pairs
+/// and guard, and its blocks.
+fn slice_columns(pairs: usize) -> usize {
+    3 * (pairs + guard(pairs)) + 64
+}
+
+/// Slices to solve at a time, at most `wanted`: as many as the memory here holds, each with
+/// a basis of `basis_columns` and its factor, beside the result ([`sliced_peak_bytes`]). Under
+/// a [`crate::eigen::MemoryLedger`] (solves side by side) the room is what the other jobs'
+/// plans leave, the peak planned for is recorded, and a solve for which not even one slice
+/// fits beside the others' records waits for one of them to end — unless its job already
+/// holds a record of its own (an earlier solve of its mesh), as a job holding memory never
+/// waits (so no two wait on each other). One where one does not fit at all: the solves' own
+/// checks then refuse what cannot be held.
+fn plan_jobs(n: usize, k: usize, entries: usize, basis_columns: usize, wanted: usize) -> usize {
+    let peak = |jobs: usize| sliced_peak_bytes(n, k, entries, basis_columns, jobs);
+    loop {
+        let turn = turn_to_plan();
+        let seen = changes_seen();
+        let available = available_bytes();
+        let fitting = (1..=wanted.max(1))
+            .rev()
+            .find(|&jobs| available.is_none_or(|a| peak(jobs) <= a));
+        if let Some(jobs) = fitting {
+            reserve(peak(jobs));
+            return jobs;
+        }
+        drop(turn);
+        if !wait_for_change(seen) {
+            reserve(peak(1));
+            return 1;
+        }
+    }
 }
 
 /// Eigenvalues below β (inertia of `L − βM`).
@@ -198,7 +237,23 @@ pub(crate) fn solve(
         b.sort_by(f64::total_cmp);
         b
     };
-    let mut counts = par_counts(op, &symbolic, &boundaries, total_threads, options, progress)?;
+    // Counts at a time: as many as the memory holds beside a solve of slices of s pairs.
+    let entries = symbolic.len_val();
+    let count_jobs = plan_jobs(
+        n,
+        k,
+        entries,
+        slice_columns(s),
+        total_threads.min(boundaries.len()),
+    );
+    let mut counts = par_counts(
+        op,
+        &symbolic,
+        &boundaries,
+        (total_threads, count_jobs),
+        options,
+        progress,
+    )?;
     for _ in 0..40 {
         let (b, c) = (*boundaries.last().unwrap(), *counts.last().unwrap());
         if c >= k {
@@ -268,12 +323,14 @@ pub(crate) fn solve(
         .map(|j| below[j] - below[j - 1])
         .max()
         .unwrap_or(0);
-    let slice_bytes = 8.0 * n as f64 * (3.0 * (biggest + guard(biggest)) as f64 + 64.0);
+    let slice_bytes = 8.0 * n as f64 * slice_columns(biggest) as f64;
     let output_bytes = 8.0 * n as f64 * k as f64;
     let budget = (0.5 * output_bytes).max(1e9);
-    let jobs = ((budget / slice_bytes) as usize)
+    let wanted = ((budget / slice_bytes) as usize)
         .clamp(1, total_threads.max(1))
         .min(slices);
+    let jobs = plan_jobs(n, k, entries, slice_columns(biggest), wanted);
+    report.jobs = jobs;
     let threads = (total_threads / jobs).max(1);
     let first_shift = band.shift();
     let band = std::sync::Mutex::new(band);
@@ -830,11 +887,11 @@ fn par_counts(
     op: &LaplaceBeltrami,
     symbolic: &SymbolicCholesky<usize>,
     boundaries: &[f64],
-    threads: usize,
+    (threads, most_jobs): (usize, usize),
     options: &EigenOptions,
     progress: &Progress,
 ) -> Result<Vec<usize>> {
-    let jobs = threads.min(boundaries.len()).max(1);
+    let jobs = threads.min(boundaries.len()).min(most_jobs).max(1);
     let per = (threads / jobs).max(1);
     let opts = EigenOptions {
         threads: per,

@@ -147,3 +147,61 @@ fn a_fallback_to_one_band_is_reported_with_its_reason() {
     assert!(why.contains("merged"), "{why}");
     assert_matches(&banded, &reference);
 }
+
+/// Under a memory ledger (solves side by side), a sliced solve records the peak it planned
+/// for while its job lasts, so that the other jobs plan for what is left; and where the
+/// room holds its slices one at a time but not two, it solves them one at a time, to the
+/// same pairs.
+#[test]
+fn a_sliced_solve_plans_its_slices_within_a_ledgers_room() {
+    use crate::eigen::base::ledger::{MemoryLedger, ledger_room, with_memory_ledger};
+    let op = sphere_10k();
+    let k = 300;
+    let options = EigenOptions {
+        seed: 41,
+        slicing: Slicing::On,
+        slice_pairs: 60,
+        threads: 2,
+        ..Default::default()
+    };
+    let solve_in = |room: f64| {
+        let ledger = MemoryLedger::with_room(room);
+        with_memory_ledger(Some(&ledger), 0, || {
+            let mut solver =
+                ShiftInvertLanczos::new(&op, options.clone(), &Progress::hidden()).unwrap();
+            let entries = solver.symbolic().unwrap().len_val();
+            let pairs = solver.solve(k, &Progress::hidden()).unwrap();
+            // What another job of the ledger may plan for while this one's scope lasts.
+            let left = with_memory_ledger(Some(&ledger), 1, ledger_room).unwrap();
+            (pairs, entries, room - left)
+        })
+    };
+    let (roomy, entries, held) = solve_in(1e12);
+    let report = roomy.stats.slicing.clone().unwrap();
+    assert!(report.fallback.is_none(), "{report:?}");
+    assert_eq!(report.jobs, 2, "two threads and room for both: {report:?}");
+    let biggest = roomy
+        .stats
+        .slices
+        .iter()
+        .map(|s| s.count_below[1] - s.count_below[0])
+        .max()
+        .unwrap();
+    let n = op.n();
+    let peak = |jobs| sliced_peak_bytes(n, k, entries, slice_columns(biggest), jobs);
+    assert!(
+        held >= peak(2) && held > 8.0 * (n * k) as f64,
+        "held {held} for a planned peak of {}",
+        peak(2)
+    );
+
+    // Room for one slice beside the result, not for two.
+    let room = 1.05 * peak(1);
+    assert!(room < peak(2));
+    let (tight, _, held) = solve_in(room);
+    let report = tight.stats.slicing.clone().unwrap();
+    assert!(report.fallback.is_none(), "{report:?}");
+    assert_eq!(report.jobs, 1, "{report:?}");
+    assert!(held >= peak(1) && held <= room, "held {held} of {room}");
+    assert_matches(&tight, &roomy);
+}
