@@ -155,6 +155,7 @@ fn a_fallback_to_one_band_is_reported_with_its_reason() {
 #[test]
 fn a_sliced_solve_plans_its_slices_within_a_ledgers_room() {
     use crate::eigen::base::ledger::{MemoryLedger, ledger_room, with_memory_ledger};
+    use crate::eigen::base::machine::sliced_peak_bytes;
     let op = sphere_10k();
     let k = 300;
     let options = EigenOptions {
