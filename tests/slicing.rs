@@ -322,3 +322,36 @@ fn real_meshes_sliced_by_default_stay_orthonormal_and_match_the_single_band() {
         assert_same_values(&pairs, &solve(&op, k, single()));
     }
 }
+
+/// Under a memory limit that holds a sliced solve's slices one at a time but not two side by
+/// side, the slices run one at a time and the process stays under the limit (before, the
+/// second slice's own check, beside the first slice's memory, refused the solve): the 41k
+/// sphere at k = 951 (9 slices) under 650 MB, where two at a time peak at about 0.73 GB.
+#[test]
+fn a_memory_limit_that_holds_one_slice_at_a_time_is_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let sphere = dir.path().join("sphere.obj");
+    adf::output::write_obj(&sphere, &mesh::icosphere(6)).unwrap();
+    let limit = 650e6;
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_adf"))
+        .arg("eigen")
+        .arg(&sphere)
+        .args(["-k", "951", "--threads", "2", "--memory-limit", "650M"])
+        .args(["--json", "--quiet", "--out"])
+        .arg(dir.path().join("pairs.npz"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let solver = &summary["solver"];
+    assert!(solver["slices"].as_array().unwrap().len() >= 5, "{solver}");
+    assert!(solver["slicing"]["fallback"].is_null(), "{solver}");
+    assert_eq!(solver["slices_at_once"], 1, "{solver}");
+    let peak = summary["peak_rss_bytes"].as_f64().unwrap();
+    assert!(peak <= limit, "peak {peak} over the limit {limit}");
+    assert!(summary["max_relative_residual"].as_f64().unwrap() <= 1e-8);
+}

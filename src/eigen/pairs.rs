@@ -256,10 +256,6 @@ pub struct SliceStats {
 /// that fails is repaired where it failed, and one band is the last resort.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct SlicingReport {
-    /// Slices solved at a time (also the inertia counts' factorisations at a time): one per
-    /// thread where the memory here holds them beside the result, fewer where it does not
-    /// (0: it fell back to one band before solving any).
-    pub jobs: usize,
     /// Slices that did not deliver their counted pairs at first, and what mended them.
     pub repairs: Vec<SliceRepair>,
     /// Why the pairs came from one band instead of slices (None: they came from slices).

@@ -278,7 +278,6 @@ pub(crate) fn solve(
         .clamp(1, total_threads.max(1))
         .min(slices);
     let jobs = plan_jobs(n, k, entries, slice_columns(biggest), wanted);
-    report.jobs = jobs;
     let threads = (total_threads / jobs).max(1);
     let first_shift = band.shift();
     let band = std::sync::Mutex::new(band);

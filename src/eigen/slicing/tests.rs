@@ -180,7 +180,10 @@ fn a_sliced_solve_plans_its_slices_within_a_ledgers_room() {
     let (roomy, entries, held) = solve_in(1e12);
     let report = roomy.stats.slicing.clone().unwrap();
     assert!(report.fallback.is_none(), "{report:?}");
-    assert_eq!(report.jobs, 2, "two threads and room for both: {report:?}");
+    assert_eq!(
+        roomy.stats.slices_at_once, 2,
+        "two threads and room for both"
+    );
     let biggest = roomy
         .stats
         .slices
@@ -202,7 +205,7 @@ fn a_sliced_solve_plans_its_slices_within_a_ledgers_room() {
     let (tight, _, held) = solve_in(room);
     let report = tight.stats.slicing.clone().unwrap();
     assert!(report.fallback.is_none(), "{report:?}");
-    assert_eq!(report.jobs, 1, "{report:?}");
+    assert_eq!(tight.stats.slices_at_once, 1);
     assert!(held >= peak(1) && held <= room, "held {held} of {room}");
     assert_matches(&tight, &roomy);
 }
