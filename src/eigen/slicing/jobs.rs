@@ -67,12 +67,14 @@ pub(super) fn count_below(
     )))
 }
 
-/// Counts below every boundary, factorisations spread over the threads.
+/// Counts below every boundary, factorisations spread over the threads, at most `most_jobs`
+/// at a time.
 pub(super) fn par_counts(
     op: &LaplaceBeltrami,
     symbolic: &SymbolicCholesky<usize>,
     boundaries: &[f64],
-    (threads, most_jobs): (usize, usize),
+    threads: usize,
+    most_jobs: usize,
     options: &EigenOptions,
     progress: &Progress,
 ) -> Result<Vec<usize>> {

@@ -147,7 +147,7 @@ pub(crate) fn solve(
     let s = slice_pairs(options);
     let n = op.n();
     // The result and one slice's basis, before any factorisation is made.
-    check_solve_memory(n, k, false, k + 3 * (s + guard(s)) + 64)?;
+    check_solve_memory(n, k, false, k + slice_columns(s))?;
     // One fill-reducing ordering for every count and slice (0.22-0.3 s of each 0.7 s
     // factorisation on 163k vertices, ~20 of them at k = 1000).
     let symbolic = band.symbolic()?.clone();
@@ -198,7 +198,8 @@ pub(crate) fn solve(
         op,
         &symbolic,
         &boundaries,
-        (total_threads, count_jobs),
+        total_threads,
+        count_jobs,
         options,
         progress,
     )?;
@@ -271,13 +272,14 @@ pub(crate) fn solve(
         .map(|j| below[j] - below[j - 1])
         .max()
         .unwrap_or(0);
-    let slice_bytes = 8.0 * n as f64 * slice_columns(biggest) as f64;
+    let biggest_columns = slice_columns(biggest);
+    let slice_bytes = 8.0 * n as f64 * biggest_columns as f64;
     let output_bytes = 8.0 * n as f64 * k as f64;
     let budget = (0.5 * output_bytes).max(1e9);
     let wanted = ((budget / slice_bytes) as usize)
         .clamp(1, total_threads.max(1))
         .min(slices);
-    let jobs = plan_jobs(n, k, entries, slice_columns(biggest), wanted);
+    let jobs = plan_jobs(n, k, entries, biggest_columns, wanted);
     let threads = (total_threads / jobs).max(1);
     let first_shift = band.shift();
     let band = std::sync::Mutex::new(band);
